@@ -1,0 +1,27 @@
+"""The physics a scene asks for (spec section 5).
+
+Every switch is a compile-time constant of the kernels (``ti.static``): an
+effect that is off is not compiled, and the fields it would need (angular
+velocities, torques, tangential history) are never allocated.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+
+@dataclass(frozen=True)
+class Effects:
+    gravity: bool = True
+    friction: bool = True     # tangential spring with history + Coulomb limit
+    rotation: bool = True     # angular velocities and torques
+    kinematic: bool = True    # prescribed-motion particles (wall, blade)
+
+    @classmethod
+    def names(cls):
+        return [f.name for f in fields(cls)]
+
+    def enabled(self):
+        return [k for k, v in asdict(self).items() if v]
+
+    def __str__(self):
+        return ", ".join(f"{k}={'on' if v else 'off'}" for k, v in asdict(self).items())

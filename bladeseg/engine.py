@@ -1,0 +1,443 @@
+"""The DEM engine: Taichi fields for particle state and neighbour rows, and the
+step loop that drives the kernels of ``bladeseg.kernels``.
+
+An :class:`Engine` owns memory and orchestration only; the physics lives in
+the kernels. Particles are stored in cell order (re-sorted at every
+neighbour rebuild for memory locality); ``tag`` keeps each particle's original
+index, and everything handed back to users is in tag order.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import taichi as ti
+
+from . import kinds as K
+from . import runtime
+from .contact import ContactModel
+from .effects import Effects
+from .particles import Box, ParticleArrays
+from .kernels import forces as kf
+from .kernels import integrate as ki
+from .kernels import neighbor as kn
+
+
+class InvalidStateError(RuntimeError):
+    """The state became unusable (NaN, or a particle left the domain in y)."""
+
+
+class CapacityError(RuntimeError):
+    """A capacity could not be grown within its limit."""
+
+
+def _place(fb, shape, *fs):
+    axes = ti.i if isinstance(shape, int) else ti.ij
+    for f in fs:
+        fb.dense(axes, shape).place(f)
+
+
+@ti.data_oriented
+class ParticleState:
+    """Per-particle Taichi fields. Optional fields exist only with their effect."""
+
+    def __init__(self, n: int, real, effects: Effects, box: Box, contact: ContactModel):
+        self.n = int(n)
+        self.real = real
+        self.friction = effects.friction
+        self.rotation = effects.rotation
+        self.gravity = effects.gravity
+        self.kinematic = effects.kinematic
+        self.clamp = bool(contact.normal_clamp)
+        self.kinematic_infinite = contact.kinematic_mass == "infinite"
+        self.lx, self.ly, self.lz = float(box.lx), float(box.ly), float(box.lz)
+        vec = ti.types.vector(3, real)
+        vec64 = ti.types.vector(3, ti.f64)
+        fb = ti.FieldsBuilder()
+        self.position = ti.field(vec64)
+        self.velocity = ti.field(vec)
+        self.force = ti.field(vec)
+        self.radius = ti.field(real)
+        self.mass = ti.field(real)
+        self.inv_mass = ti.field(real)
+        self.kind = ti.field(ti.i32)
+        self.tag = ti.field(ti.i32)
+        self.anchor = ti.field(vec64)
+        per_particle = [self.position, self.velocity, self.force, self.radius, self.mass,
+                        self.inv_mass, self.kind, self.tag, self.anchor]
+        if self.rotation:
+            self.angular_velocity = ti.field(vec)
+            self.torque = ti.field(vec)
+            self.inv_inertia = ti.field(real)
+            per_particle += [self.angular_velocity, self.torque, self.inv_inertia]
+        _place(fb, self.n, *per_particle)
+        permuted = [self.position, self.velocity, self.radius, self.mass, self.inv_mass,
+                    self.kind, self.tag, self.anchor]
+        if self.rotation:
+            permuted += [self.angular_velocity, self.inv_inertia]
+        scratch = [_like(f) for f in permuted]
+        _place(fb, self.n, *scratch)
+        self.permuted = list(zip(permuted, scratch))
+        self.kn_per_mass = ti.field(real)
+        self.gamma_n = ti.field(real)
+        self.mu = ti.field(real)
+        _place(fb, (K.N_KINDS, K.N_KINDS), self.kn_per_mass, self.gamma_n, self.mu)
+        self.status = ti.field(ti.i32)
+        self.bad_index = ti.field(ti.i32)
+        fb.place(self.status, self.bad_index)
+        self._tree = fb.finalize()
+
+    def destroy(self):
+        self._tree.destroy()
+
+
+def _like(f):
+    if isinstance(f, ti.MatrixField):
+        return ti.Vector.field(f.n, f.dtype)
+    return ti.field(f.dtype)
+
+
+@ti.data_oriented
+class CellGrid:
+    """Cells at least one cutoff wide; each periodic direction needs >= 2."""
+
+    def __init__(self, n: int, box: Box, cutoff: float):
+        self.ncx = int(math.floor(box.lx / cutoff))
+        self.ncz = int(math.floor(box.lz / cutoff))
+        self.ncy = max(1, int(math.ceil(box.ly / cutoff)))
+        for name, count, length in (("x", self.ncx, box.lx), ("z", self.ncz, box.lz)):
+            if count < 2:
+                raise ValueError(
+                    f"the periodic {name} length {length:.4g} m is shorter than two neighbour "
+                    f"cutoffs (2 x {cutoff:.4g} m = largest diameter + skin): a particle would meet "
+                    f"several images of a partner; make the domain at least {2 * cutoff:.4g} m")
+        self.cell_size_x = box.lx / self.ncx
+        self.cell_size_y = box.ly / self.ncy
+        self.cell_size_z = box.lz / self.ncz
+        # with exactly two cells the -1 and +1 neighbours are the same cell
+        self.ox_lo, self.ox_hi = (-1, 1) if self.ncx >= 3 else (0, 1)
+        self.oz_lo, self.oz_hi = (-1, 1) if self.ncz >= 3 else (0, 1)
+        ncell = self.ncx * self.ncy * self.ncz
+        fb = ti.FieldsBuilder()
+        self.cell_count, self.cell_start, self.fill = ti.field(ti.i32), ti.field(ti.i32), ti.field(ti.i32)
+        _place(fb, ncell, self.cell_count, self.cell_start, self.fill)
+        self.cell_of, self.perm = ti.field(ti.i32), ti.field(ti.i32)
+        _place(fb, int(n), self.cell_of, self.perm)
+        self._tree = fb.finalize()
+
+    def destroy(self):
+        self._tree.destroy()
+
+
+@ti.data_oriented
+class NeighborRows:
+    """Verlet rows with an explicit capacity (partners per particle)."""
+
+    def __init__(self, n: int, capacity: int, real, friction: bool):
+        self.capacity = int(capacity)
+        fb = ti.FieldsBuilder()
+        self.count, self.old_count = ti.field(ti.i32), ti.field(ti.i32)
+        self.reference = ti.Vector.field(3, ti.f64)
+        _place(fb, int(n), self.count, self.old_count, self.reference)
+        self.index, self.old_tag = ti.field(ti.i32), ti.field(ti.i32)
+        rows = [self.index, self.old_tag]
+        if friction:
+            self.history = ti.Vector.field(3, real)
+            self.old_history = ti.Vector.field(3, real)
+            rows += [self.history, self.old_history]
+        _place(fb, (int(n), self.capacity), *rows)
+        self.needed, self.lost = ti.field(ti.i32), ti.field(ti.i32)
+        fb.place(self.needed, self.lost)
+        self._tree = fb.finalize()
+
+    def destroy(self):
+        self._tree.destroy()
+
+
+@dataclass
+class StepStats:
+    steps: int = 0
+    rebuilds: int = 0
+    capacity_growths: int = 0
+
+
+class Engine:
+    """A DEM system ready to step.
+
+    Parameters
+    ----------
+    particles : ParticleArrays   initial state (kinds: small, large, wall, blade)
+    box       : Box              periodic x, z; 0 <= y <= ly
+    contact   : ContactModel     t_c, epsilon, mu (per kind pair)
+    dt        : float            time step [s]; refused above t_c / 5
+    effects   : Effects          physics compiled in
+    density   : float            particle density [kg/m^3] (all kinds)
+    blade_velocity : 3-vector    prescribed velocity of kind BLADE [m/s]
+    gravity   : 3-vector         [m/s^2]
+    skin      : float            Verlet skin [m]; default 0.15 x smallest free diameter
+    neighbor_capacity : int      partners per row; grown automatically on overflow
+    """
+
+    MAX_CAPACITY = 4096
+
+    def __init__(self, particles: ParticleArrays, box: Box, contact: ContactModel | None = None,
+                 dt: float | None = None, effects: Effects | None = None, density: float = 2500.0,
+                 blade_velocity=(0.0, 0.0, 0.1), gravity=(0.0, -9.8, 0.0), skin: float | None = None,
+                 neighbor_capacity: int | None = None, step: int = 0):
+        self.rt = runtime.ensure_init()
+        self.contact = contact or ContactModel()
+        self.effects = effects or Effects()
+        self.box = box
+        self.density = float(density)
+        self.gravity = np.asarray(gravity, dtype=np.float64).reshape(3)
+        self.blade_velocity = np.asarray(blade_velocity, dtype=np.float64).reshape(3)
+        self._validate(particles, dt, skin)
+        self.dt = float(dt) if dt is not None else self.contact.shortest_contact_time / 50.0
+        free = ~particles.is_kinematic
+        self.skin = float(skin) if skin is not None else 0.15 * 2.0 * float(particles.radius[free].min())
+        self.cutoff = 2.0 * float(particles.radius[free].max()) + self.skin
+        # a kinematic particle larger than every free one (a frozen boulder) widens the reach
+        self.cutoff = max(self.cutoff, float(particles.radius.max() + particles.radius[free].max()) + self.skin)
+        self.n = len(particles)
+        self.n_free = int(free.sum())
+        self.step_count = int(step)
+        self.stats = StepStats()
+        self.state = ParticleState(self.n, self.rt.real, self.effects, box, self.contact)
+        self.grid = CellGrid(self.n, box, self.cutoff)
+        cap = neighbor_capacity or self._estimate_capacity(particles)
+        self.rows = NeighborRows(self.n, cap, self.rt.real, self.effects.friction)
+        self._load(particles)
+        self.rebuild()
+
+    # ---------------------------------------------------------------- setup
+    def _validate(self, p: ParticleArrays, dt, skin):
+        if len(p) == 0:
+            raise ValueError("no particles")
+        if not np.all(np.isfinite(p.position)) or not np.all(np.isfinite(p.velocity)):
+            bad = int(np.nonzero(~np.isfinite(p.position).all(1) | ~np.isfinite(p.velocity).all(1))[0][0])
+            raise ValueError(f"particle {bad} has a non-finite position or velocity")
+        if not np.all(p.radius > 0) or not np.all(np.isfinite(p.radius)):
+            bad = int(np.nonzero(~(p.radius > 0) | ~np.isfinite(p.radius))[0][0])
+            raise ValueError(f"particle {bad} has radius {p.radius[bad]!r}; radii must be positive")
+        if not (self.density > 0 and np.isfinite(self.density)):
+            raise ValueError(f"density must be positive, got {self.density!r}")
+        if np.any((p.kind < 0) | (p.kind >= K.N_KINDS)):
+            raise ValueError(f"kind codes must be in 0..{K.N_KINDS - 1}")
+        if p.is_kinematic.all():
+            raise ValueError("every particle is kinematic: nothing to simulate")
+        if p.is_kinematic.any() and not self.effects.kinematic:
+            raise ValueError("the particles include wall/blade spheres but the 'kinematic' effect is off")
+        y = p.position[:, 1]
+        if np.any((y < 0) | (y > self.box.ly)):
+            bad = int(np.nonzero((y < 0) | (y > self.box.ly))[0][0])
+            raise ValueError(f"particle {bad} starts at y = {y[bad]:.4g} m, outside 0..{self.box.ly:.4g} m")
+        tc = self.contact.shortest_contact_time
+        if dt is not None:
+            if not (np.isfinite(dt) and dt > 0):
+                raise ValueError(f"time step dt must be positive, got {dt!r}")
+            if dt > tc / 5.0:
+                raise ValueError(
+                    f"time step dt = {dt:.3g} s is longer than t_c / 5 = {tc / 5:.3g} s: a contact would "
+                    f"last fewer than 5 steps and the spring-dashpot integration loses its accuracy "
+                    f"and stability; use dt <= t_c / 5 (t_c / 50 is the default)")
+        if skin is not None and not (np.isfinite(skin) and skin > 0):
+            raise ValueError(f"skin must be a positive length, got {skin!r}")
+
+    def _estimate_capacity(self, p: ParticleArrays) -> int:
+        """Partners of the largest free sphere in a dense packing of the smallest
+        spheres, with margin: an upper bound in ordinary beds."""
+        free = ~p.is_kinematic
+        big = float(p.radius[free].max())
+        small = float(p.radius.min())
+        reach = big + small + self.skin
+        shell = (reach ** 3 - big ** 3) / small ** 3
+        return int(min(self.MAX_CAPACITY, max(16, math.ceil(0.74 * shell * 1.3 + 4))))
+
+    def _load(self, p: ParticleArrays):
+        s = self.state
+        real = self.rt.np_real
+        mass = self.density * 4.0 / 3.0 * np.pi * p.radius ** 3
+        kin = p.is_kinematic
+        vel = p.velocity.copy()
+        vel[p.kind == K.BLADE] = self.blade_velocity
+        vel[p.kind == K.WALL] = 0.0
+        s.position.from_numpy(p.position)
+        s.velocity.from_numpy(vel.astype(real))
+        s.radius.from_numpy(p.radius.astype(real))
+        s.mass.from_numpy(mass.astype(real))
+        s.inv_mass.from_numpy(np.where(kin, 0.0, 1.0 / mass).astype(real))
+        s.kind.from_numpy(p.kind)
+        s.tag.from_numpy(np.arange(self.n, dtype=np.int32))
+        # anchors are where kinematic particles stand at t = 0
+        t0 = self.time
+        s.anchor.from_numpy(p.position - vel * t0 * kin[:, None])
+        s.force.fill(0)
+        if s.rotation:
+            w = p.angular_velocity.copy()
+            w[kin] = 0.0
+            s.angular_velocity.from_numpy(w.astype(real))
+            s.inv_inertia.from_numpy(np.where(kin, 0.0, 1.0 / (0.4 * mass * p.radius ** 2)).astype(real))
+            s.torque.fill(0)
+        tables = self.contact.tables()
+        for f, v in zip((s.kn_per_mass, s.gamma_n, s.mu), tables):
+            f.from_numpy(v.astype(real))
+        self.rows.count.fill(0)
+
+    # ---------------------------------------------------------------- stepping
+    @property
+    def time(self) -> float:
+        return self.step_count * self.dt
+
+    def rebuild(self):
+        """Re-sort particles by cell and rebuild the Verlet rows, carrying history."""
+        s, g = self.state, self.grid
+        kn.sort_by_cell(s, g)
+        kn.gather_permuted(s, g, self.rows)
+        kn.scatter_permuted(s)
+        while True:
+            kn.build_rows(s, g, self.rows, self.skin)
+            needed = int(self.rows.needed[None])
+            if needed == 0:
+                break
+            self._grow_rows(needed)
+        if s.friction:
+            kn.carry_history(s, self.rows)
+            lost = int(self.rows.lost[None])
+            if lost:
+                raise InvalidStateError(
+                    f"step {self.step_count}: {lost} contacts lost their tangential history at a "
+                    f"neighbour rebuild (a pair separated by more than the skin in one list "
+                    f"lifetime); the time step is too large for these speeds")
+        kn.set_reference(s, self.rows)
+        self.stats.rebuilds += 1
+
+    def _grow_rows(self, needed: int):
+        new_cap = int(math.ceil(needed * 1.25)) + 2
+        if new_cap > self.MAX_CAPACITY:
+            raise CapacityError(
+                f"a particle has {needed} neighbours within reach, more than the limit of "
+                f"{self.MAX_CAPACITY}; reduce the size ratio or the skin (neighbor_capacity knob)")
+        old = self.rows
+        keep = {"old_count": old.old_count.to_numpy(), "old_tag": old.old_tag.to_numpy(),
+                "reference": old.reference.to_numpy()}
+        if self.effects.friction:
+            keep["old_history"] = old.old_history.to_numpy()
+        old.destroy()
+        rows = NeighborRows(self.n, new_cap, self.rt.real, self.effects.friction)
+        rows.old_count.from_numpy(keep["old_count"])
+        rows.reference.from_numpy(keep["reference"])
+        pad = np.zeros((self.n, new_cap), dtype=np.int32)
+        pad[:, :old.capacity] = keep["old_tag"]
+        rows.old_tag.from_numpy(pad)
+        if self.effects.friction:
+            padh = np.zeros((self.n, new_cap, 3), dtype=keep["old_history"].dtype)
+            padh[:, :old.capacity] = keep["old_history"]
+            rows.old_history.from_numpy(padh)
+        self.rows = rows
+        self.stats.capacity_growths += 1
+
+    def step(self, n: int = 1):
+        """Advance n steps."""
+        s, rows = self.state, self.rows
+        g = self.gravity
+        half_skin_sq = (0.5 * self.skin) ** 2
+        dt = self.dt
+        for _ in range(int(n)):
+            status = ki.step(s, self.rows, dt, (self.step_count + 1) * dt, g, half_skin_sq)
+            self.step_count += 1
+            self.stats.steps += 1
+            if status:
+                if status & ki.INVALID_STATE:
+                    self._raise_invalid()
+                self.rebuild()
+
+    def _raise_invalid(self):
+        i = int(self.state.bad_index[None])
+        tag = int(self.state.tag[i])
+        p = self.state.position[i]
+        v = self.state.velocity[i]
+        kind = K.NAMES[int(self.state.kind[i])]
+        what = "non-finite (NaN/inf) state" if not all(math.isfinite(c) for c in list(p) + list(v)) \
+            else f"left the domain in y (y = {p[1]:.4g} m, allowed 0..{self.box.ly:.4g} m)"
+        raise InvalidStateError(
+            f"step {self.step_count} (t = {self.time:.6g} s): particle {tag} ({kind}) has {what}; "
+            f"position {tuple(round(c, 6) for c in p)}, velocity {tuple(round(c, 4) for c in v)}. "
+            f"Usual causes: dt too large for the contact stiffness, overlapping initial positions, "
+            f"or a domain top too low")
+
+    # ---------------------------------------------------------------- diagnostics
+    def kinetic_energy(self) -> float:
+        return float(ki.kinetic_energy(self.state))
+
+    def max_overlap(self) -> float:
+        return float(kf.max_overlap(self.state, self.rows))
+
+    def contact_count(self) -> int:
+        return int(kf.count_contacts(self.state, self.rows))
+
+    # ---------------------------------------------------------------- host access
+    def _order(self):
+        return np.argsort(self.state.tag.to_numpy())
+
+    def particles(self) -> ParticleArrays:
+        """Current state in original (tag) order."""
+        o = self._order()
+        s = self.state
+        w = s.angular_velocity.to_numpy()[o].astype(np.float64) if s.rotation else None
+        return ParticleArrays(s.position.to_numpy()[o], s.radius.to_numpy()[o].astype(np.float64),
+                              s.kind.to_numpy()[o], s.velocity.to_numpy()[o].astype(np.float64), w)
+
+    def positions(self) -> np.ndarray:
+        return self.state.position.to_numpy()[self._order()]
+
+    def velocities(self) -> np.ndarray:
+        return self.state.velocity.to_numpy()[self._order()].astype(np.float64)
+
+    def angular_velocities(self) -> np.ndarray:
+        if not self.state.rotation:
+            return np.zeros((self.n, 3))
+        return self.state.angular_velocity.to_numpy()[self._order()].astype(np.float64)
+
+    def set_velocities(self, v: np.ndarray, angular: np.ndarray | None = None):
+        """Set free particles' velocities (tag order); kinematic ones keep theirs."""
+        s = self.state
+        tag = s.tag.to_numpy()
+        kin = s.kind.to_numpy() >= K.FIRST_KINEMATIC
+        cur = s.velocity.to_numpy()
+        new = np.asarray(v, dtype=np.float64)[tag]
+        cur[~kin] = new[~kin]
+        s.velocity.from_numpy(cur.astype(self.rt.np_real))
+        if angular is not None and s.rotation:
+            cw = s.angular_velocity.to_numpy()
+            cw[~kin] = np.asarray(angular, dtype=np.float64)[tag][~kin]
+            s.angular_velocity.from_numpy(cw.astype(self.rt.np_real))
+
+    def contact_history(self):
+        """{(tag_i, tag_j): beta} for every row entry with non-zero history."""
+        if not self.effects.friction:
+            return {}
+        tag = self.state.tag.to_numpy()
+        idx = self.rows.index.to_numpy()
+        cnt = self.rows.count.to_numpy()
+        hist = self.rows.history.to_numpy()
+        out = {}
+        for i in range(self.n):
+            for k in range(cnt[i]):
+                h = hist[i, k]
+                if np.any(h != 0):
+                    out[(int(tag[i]), int(tag[idx[i, k]]))] = h.astype(np.float64)
+        return out
+
+    def memory_fields(self):
+        """Names of the optional fields that exist (for effect tests)."""
+        names = []
+        for obj in (self.state, self.rows):
+            for a in ("angular_velocity", "torque", "inv_inertia", "history", "old_history"):
+                if hasattr(obj, a):
+                    names.append(a)
+        return names
+
+    def close(self):
+        for obj in (self.state, self.grid, self.rows):
+            obj.destroy()

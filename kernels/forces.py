@@ -1,0 +1,107 @@
+"""Pair forces over the Verlet rows (spec section 2).
+
+Each free particle sums the forces of all its partners from its own full row:
+no atomics, so summation order is fixed and runs are bitwise repeatable. The
+pair law is written so that the (i, j) and (j, i) evaluations mirror each
+other exactly in floating point (n, V_ij and the stretch all flip sign), which
+keeps Newton's third law to round-off without sharing a half list. Pairs with
+a kinematic partner are evaluated once, from the free side.
+
+Effects enter through ``ti.static`` switches on the state object ``s``:
+``s.friction`` (tangential spring with history), ``s.rotation`` (angular
+velocities and torques), ``s.clamp`` (no attractive normal force),
+``s.kinematic_infinite`` (wall/blade count as infinitely heavy). An effect
+that is off is not compiled and its fields do not exist.
+"""
+import taichi as ti
+
+from bladeseg.kinds import FIRST_KINEMATIC
+
+from .contact import (effective_mass, normal_force, rotate_history,
+                      surface_relative_velocity, tangential_force)
+from .neighbor import minimum_image
+
+TANGENTIAL_RATIO = 2.0 / 7.0
+
+
+@ti.func
+def sum_pair_forces(i, s: ti.template(), nl: ti.template(), dt):
+    """Force and torque on free particle i from its row; updates the row's history."""
+    if s.kind[i] < FIRST_KINEMATIC:
+        xi = s.position[i]
+        ri = s.radius[i]
+        vi = s.velocity[i]
+        mi = s.mass[i]
+        ki = s.kind[i]
+        f = ti.Vector.zero(s.real, 3)
+        t = ti.Vector.zero(s.real, 3)
+        wi = ti.Vector.zero(s.real, 3)
+        if ti.static(s.rotation):
+            wi = s.angular_velocity[i]
+        for k in range(nl.count[i]):
+            j = nl.index[i, k]
+            d64 = minimum_image(xi - s.position[j], s.lx, s.lz)
+            dist64 = d64.norm()
+            rj = s.radius[j]
+            # overlap from f64 positions: in f32 the difference of two
+            # coordinates would lose the 1e-7 m overlaps of stiff contacts
+            overlap = ti.cast(ti.cast(ri, ti.f64) + ti.cast(rj, ti.f64) - dist64, s.real)
+            if overlap > 0.0:
+                n = ti.cast(d64 / dist64, s.real)
+                kj = s.kind[j]
+                m_eff = effective_mass(mi, s.mass[j], kj >= FIRST_KINEMATIC, s.kinematic_infinite)
+                k_n = s.kn_per_mass[ki, kj] * m_eff
+                gamma_n = s.gamma_n[ki, kj]
+                wj = ti.Vector.zero(s.real, 3)
+                if ti.static(s.rotation):
+                    wj = s.angular_velocity[j]
+                rel = surface_relative_velocity(vi, s.velocity[j], wi, wj, ri, rj, n)
+                vn = rel.dot(n)
+                fn = normal_force(overlap, vn, k_n, gamma_n, m_eff, s.clamp)
+                f += fn * n
+                if ti.static(s.friction):
+                    v_t = rel - vn * n
+                    beta = rotate_history(nl.history[i, k], n)
+                    f_t, beta = tangential_force(beta, v_t, ti.cast(dt, s.real),
+                                                 TANGENTIAL_RATIO * k_n, TANGENTIAL_RATIO * gamma_n,
+                                                 m_eff, s.mu[ki, kj], ti.abs(fn))
+                    nl.history[i, k] = beta
+                    f += f_t
+                    if ti.static(s.rotation):
+                        t += -ri * n.cross(f_t)
+            elif ti.static(s.friction):
+                nl.history[i, k] = ti.Vector.zero(s.real, 3)
+        s.force[i] = f
+        if ti.static(s.rotation):
+            s.torque[i] = t
+
+
+@ti.kernel
+def compute_forces(s: ti.template(), nl: ti.template(), dt: ti.f64):
+    for i in range(s.n):
+        sum_pair_forces(i, s, nl, dt)
+
+
+@ti.kernel
+def max_overlap(s: ti.template(), nl: ti.template()) -> ti.f64:
+    """Largest overlap over all contacts, in metres (f64)."""
+    worst = 0.0
+    for i in range(s.n):
+        for k in range(nl.count[i]):
+            j = nl.index[i, k]
+            d = minimum_image(s.position[i] - s.position[j], s.lx, s.lz)
+            ov = ti.cast(s.radius[i], ti.f64) + ti.cast(s.radius[j], ti.f64) - d.norm()
+            ti.atomic_max(worst, ov)
+    return worst
+
+
+@ti.kernel
+def count_contacts(s: ti.template(), nl: ti.template()) -> ti.i32:
+    total = 0
+    for i in range(s.n):
+        for k in range(nl.count[i]):
+            j = nl.index[i, k]
+            d = minimum_image(s.position[i] - s.position[j], s.lx, s.lz)
+            if ti.cast(s.radius[i], ti.f64) + ti.cast(s.radius[j], ti.f64) - d.norm() > 0.0:
+                total += 1
+    return total

@@ -1,0 +1,98 @@
+"""Symplectic (semi-implicit) Euler and prescribed kinematic motion.
+
+Velocities first from the forces, then positions from the new velocities.
+Kinematic particles (wall, blade) are placed from the step count,
+``anchor + velocity * t``, never by accumulating increments, so the blade's
+position carries no drift in any precision.
+
+The kernel returns a status word for the host: bit 0 asks for a neighbour
+rebuild (some particle moved more than half the skin since the last one),
+bit 1 flags an invalid state (NaN/inf, or a particle outside 0 <= y <= ly);
+``s.bad_index`` then names the lowest such particle.
+"""
+import taichi as ti
+
+from bladeseg.kinds import FIRST_KINEMATIC
+
+from .forces import sum_pair_forces
+from .neighbor import minimum_image
+
+NEEDS_REBUILD = 1
+INVALID_STATE = 2
+
+
+@ti.func
+def wrap_periodic(p, lx, lz):
+    p[0] -= lx * ti.floor(p[0] / lx)
+    p[2] -= lz * ti.floor(p[2] / lz)
+    # floor can land exactly on L for tiny negative values
+    if p[0] >= lx:
+        p[0] -= lx
+    if p[2] >= lz:
+        p[2] -= lz
+    return p
+
+
+@ti.func
+def advance(i, s: ti.template(), nl: ti.template(), dt, t_next, g, half_skin_sq):
+    """Symplectic Euler for free particle i, prescribed motion for kinematic ones,
+    then the rebuild and validity checks of the new position."""
+    p = s.position[i]
+    if s.kind[i] < FIRST_KINEMATIC:
+        dtr = ti.cast(dt, s.real)
+        v = s.velocity[i]
+        if ti.static(s.gravity):
+            v += (s.force[i] * s.inv_mass[i] + g) * dtr
+        else:
+            v += s.force[i] * s.inv_mass[i] * dtr
+        s.velocity[i] = v
+        p = wrap_periodic(p + ti.cast(v, ti.f64) * dt, s.lx, s.lz)
+        if ti.static(s.rotation):
+            s.angular_velocity[i] += s.torque[i] * s.inv_inertia[i] * dtr
+    else:
+        if ti.static(s.kinematic):
+            p = wrap_periodic(s.anchor[i] + ti.cast(s.velocity[i], ti.f64) * t_next, s.lx, s.lz)
+    s.position[i] = p
+    moved = minimum_image(p - nl.reference[i], s.lx, s.lz).norm_sqr()
+    valid = (moved == moved) and (moved < 1e300) and (0.0 <= p[1] <= s.ly)
+    if not (moved <= half_skin_sq):
+        s.status[None] |= NEEDS_REBUILD
+    if not valid:
+        s.status[None] |= INVALID_STATE
+        ti.atomic_min(s.bad_index[None], i)
+
+
+@ti.kernel
+def step(s: ti.template(), nl: ti.template(), dt: ti.f64, t_next: ti.f64,
+         gravity: ti.types.vector(3, ti.f64), half_skin_sq: ti.f64) -> ti.i32:
+    """One time step: pair forces, then integration. Returns the status word."""
+    s.status[None] = 0
+    s.bad_index[None] = s.n
+    for i in range(s.n):
+        sum_pair_forces(i, s, nl, dt)
+    g = ti.cast(gravity, s.real)
+    for i in range(s.n):
+        advance(i, s, nl, dt, t_next, g, half_skin_sq)
+    return s.status[None]
+
+
+@ti.kernel
+def place_kinematic(s: ti.template(), t: ti.f64):
+    for i in range(s.n):
+        if s.kind[i] >= FIRST_KINEMATIC:
+            s.position[i] = wrap_periodic(s.anchor[i] + ti.cast(s.velocity[i], ti.f64) * t, s.lx, s.lz)
+
+
+@ti.kernel
+def kinetic_energy(s: ti.template()) -> ti.f64:
+    """Translational + rotational kinetic energy of the free particles [J]."""
+    e = 0.0
+    for i in range(s.n):
+        if s.kind[i] < FIRST_KINEMATIC:
+            v = ti.cast(s.velocity[i], ti.f64)
+            m = ti.cast(s.mass[i], ti.f64)
+            e += 0.5 * m * v.norm_sqr()
+            if ti.static(s.rotation):
+                w = ti.cast(s.angular_velocity[i], ti.f64)
+                e += 0.5 * w.norm_sqr() / ti.cast(s.inv_inertia[i], ti.f64)
+    return e

@@ -1,0 +1,148 @@
+"""Neighbour search: cell binning, counting sort, re-ordering by cell, and a
+Verlet list with a skin whose tangential history survives each rebuild.
+
+The counting sort runs as serial loops on purpose: it is O(n) once per
+rebuild (every tens to hundreds of steps), it works on every backend (Taichi's
+PrefixSumExecutor is CUDA/Vulkan only), and its fixed order makes the
+neighbour rows - and so the force summation order - deterministic, so runs
+are bitwise repeatable even with several threads.
+
+Objects passed as ``ti.template()``:
+  ``s``  particle state (bladeseg.engine.ParticleState): position (f64), kind,
+         tag, radius, the fields listed in ``s.permuted`` and box lengths.
+  ``g``  cell grid (bladeseg.engine.CellGrid): ncx, ncy, ncz, cell_size,
+         cell_count, cell_start, fill, cell_of, perm.
+  ``nl`` neighbour rows (bladeseg.engine.NeighborRows): capacity, count,
+         index, history (with friction), old_count, old_tag, old_history,
+         reference, needed, lost.
+"""
+import taichi as ti
+
+from bladeseg.kinds import FIRST_KINEMATIC
+
+
+@ti.func
+def minimum_image(d, lx, lz):
+    d[0] -= lx * ti.round(d[0] / lx)
+    d[2] -= lz * ti.round(d[2] / lz)
+    return d
+
+
+@ti.func
+def cell_coords(p, g: ti.template()):
+    cx = ti.cast(ti.floor(p[0] / g.cell_size_x), ti.i32) % g.ncx
+    cy = ti.min(ti.max(ti.cast(ti.floor(p[1] / g.cell_size_y), ti.i32), 0), g.ncy - 1)
+    cz = ti.cast(ti.floor(p[2] / g.cell_size_z), ti.i32) % g.ncz
+    return cx, cy, cz
+
+
+@ti.func
+def cell_id(cx, cy, cz, g: ti.template()):
+    return (cz * g.ncy + cy) * g.ncx + cx
+
+
+@ti.kernel
+def sort_by_cell(s: ti.template(), g: ti.template()):
+    """perm[new] = old index, particles ordered by cell (stable)."""
+    for c in range(g.cell_count.shape[0]):
+        g.cell_count[c] = 0
+        g.fill[c] = 0
+    ti.loop_config(serialize=True)
+    for i in range(s.n):
+        cx, cy, cz = cell_coords(s.position[i], g)
+        c = cell_id(cx, cy, cz, g)
+        g.cell_of[i] = c
+        g.cell_count[c] += 1
+    ti.loop_config(serialize=True)
+    for c in range(g.cell_count.shape[0]):
+        if c == 0:
+            g.cell_start[c] = 0
+        else:
+            g.cell_start[c] = g.cell_start[c - 1] + g.cell_count[c - 1]
+    ti.loop_config(serialize=True)
+    for i in range(s.n):
+        c = g.cell_of[i]
+        g.perm[g.cell_start[c] + g.fill[c]] = i
+        g.fill[c] += 1
+
+
+@ti.kernel
+def gather_permuted(s: ti.template(), g: ti.template(), nl: ti.template()):
+    """Copy state into scratch in cell order, and each particle's old row
+    (as partner tags, with its history) into the old-row buffers."""
+    for p in range(s.n):
+        o = g.perm[p]
+        for src, tmp in ti.static(s.permuted):
+            tmp[p] = src[o]
+        nl.old_count[p] = nl.count[o]
+        for k in range(nl.count[o]):
+            nl.old_tag[p, k] = s.tag[nl.index[o, k]]
+            if ti.static(s.friction):
+                nl.old_history[p, k] = nl.history[o, k]
+
+
+@ti.kernel
+def scatter_permuted(s: ti.template()):
+    for p in range(s.n):
+        for src, tmp in ti.static(s.permuted):
+            src[p] = tmp[p]
+
+
+@ti.kernel
+def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f64):
+    """Full Verlet rows: every free particle lists all partners within
+    R_i + R_j + skin; kinematic particles own no row, so kinematic pairs
+    (wall-wall, wall-blade, blade-blade) are never formed."""
+    nl.needed[None] = 0
+    for p in range(s.n):
+        count = 0
+        if s.kind[p] < FIRST_KINEMATIC:
+            xp = s.position[p]
+            rp = ti.cast(s.radius[p], ti.f64)
+            cx, cy, cz = cell_coords(xp, g)
+            for oz in range(g.oz_lo, g.oz_hi + 1):
+                for oy in range(-1, 2):
+                    ny = cy + oy
+                    if 0 <= ny < g.ncy:
+                        for ox in range(g.ox_lo, g.ox_hi + 1):
+                            c = cell_id((cx + ox) % g.ncx, ny, (cz + oz) % g.ncz, g)
+                            start = g.cell_start[c]
+                            for q in range(start, start + g.cell_count[c]):
+                                if q != p:
+                                    d = minimum_image(xp - s.position[q], s.lx, s.lz)
+                                    reach = rp + ti.cast(s.radius[q], ti.f64) + skin
+                                    if d.norm_sqr() < reach * reach:
+                                        if count < nl.capacity:
+                                            nl.index[p, count] = q
+                                        count += 1
+        nl.count[p] = ti.min(count, nl.capacity)
+        if count > nl.capacity:
+            ti.atomic_max(nl.needed[None], count)
+
+
+@ti.kernel
+def carry_history(s: ti.template(), nl: ti.template()):
+    """Give each new row entry the tangential history its pair had before the
+    rebuild (matched by particle tag, so periodic wraps and re-ordering are
+    harmless). Only entries in contact carry history, so only they are searched."""
+    nl.lost[None] = 0
+    for p in range(s.n):
+        for k in range(nl.count[p]):
+            nl.history[p, k] = ti.Vector.zero(nl.history.dtype, 3)
+        for ko in range(nl.old_count[p]):
+            h = nl.old_history[p, ko]
+            if h.norm_sqr() > 0.0:
+                tag = nl.old_tag[p, ko]
+                found = False
+                for k in range(nl.count[p]):
+                    if not found and s.tag[nl.index[p, k]] == tag:
+                        nl.history[p, k] = h
+                        found = True
+                if not found:
+                    nl.lost[None] += 1
+
+
+@ti.kernel
+def set_reference(s: ti.template(), nl: ti.template()):
+    for i in range(s.n):
+        nl.reference[i] = s.position[i]
