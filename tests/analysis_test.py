@@ -419,7 +419,9 @@ def test_fit_flags_two_timescale_series():
     fit = A.fit_exponential(N, Y)
     assert not fit.exponential_ok
     assert fit.aicc["two_timescale"] < fit.aicc["exponential"] - 4
-    assert any("two-timescale" in r or "systematic" in r for r in fit.reasons)
+    # Both tests see it: residual signs come in long runs, and AICc prefers two timescales.
+    assert any("systematic" in r for r in fit.reasons) and fit.runs_p < 1e-6
+    assert any("two-timescale" in r for r in fit.reasons)
 
 
 def test_fit_flags_too_short_series():
