@@ -92,6 +92,12 @@ class ParticleState:
         self._tree.destroy()
 
 
+def _as_field_dtype(f, a):
+    """A saved array cast to the field's dtype, so a state saved in one
+    precision loads into the other."""
+    return np.ascontiguousarray(np.asarray(a), dtype=ti.lang.util.to_numpy_type(f.dtype))
+
+
 def _like(f):
     if isinstance(f, ti.MatrixField):
         return ti.Vector.field(f.n, f.dtype)
@@ -184,7 +190,7 @@ class Engine:
     def __init__(self, particles: ParticleArrays, box: Box, contact: ContactModel | None = None,
                  dt: float | None = None, effects: Effects | None = None, density: float = 2500.0,
                  blade_velocity=(0.0, 0.0, 0.1), gravity=(0.0, -9.8, 0.0), skin: float | None = None,
-                 neighbor_capacity: int | None = None, step: int = 0):
+                 neighbor_capacity: int | None = None, step: int = 0, state: dict | None = None):
         self.rt = runtime.ensure_init()
         self.contact = contact or ContactModel()
         self.effects = effects or Effects()
@@ -206,9 +212,14 @@ class Engine:
         self.state = ParticleState(self.n, self.rt.real, self.effects, box, self.contact)
         self.grid = CellGrid(self.n, box, self.cutoff)
         cap = neighbor_capacity or self._estimate_capacity(particles)
+        if state is not None:
+            cap = int(state["rows.capacity"])
         self.rows = NeighborRows(self.n, cap, self.rt.real, self.effects.friction)
         self._load(particles)
-        self.rebuild()
+        if state is not None:
+            self.load_state_dict(state)
+        else:
+            self.rebuild()
 
     # ---------------------------------------------------------------- setup
     def _validate(self, p: ParticleArrays, dt, skin):
@@ -365,6 +376,57 @@ class Engine:
             f"position {tuple(round(c, 6) for c in p)}, velocity {tuple(round(c, 4) for c in v)}. "
             f"Usual causes: dt too large for the contact stiffness, overlapping initial positions, "
             f"or a domain top too low")
+
+    def set_blade_velocity(self, velocity):
+        """Prescribe a new blade velocity from now on; the blade continues from
+        where it stands (its position stays a function of the step count)."""
+        s = self.state
+        self.blade_velocity = np.asarray(velocity, dtype=np.float64).reshape(3)
+        kind = s.kind.to_numpy()
+        blade = kind == K.BLADE
+        v = s.velocity.to_numpy()
+        v[blade] = self.blade_velocity
+        s.velocity.from_numpy(v)
+        anchor = s.anchor.to_numpy()
+        anchor[blade] = s.position.to_numpy()[blade] - self.blade_velocity * self.time
+        s.anchor.from_numpy(anchor)
+
+    # ---------------------------------------------------------------- checkpoints
+    def state_dict(self) -> dict:
+        """Everything the next step depends on, in internal order: restoring it
+        continues the run bit for bit (same backend, precision and threads)."""
+        s, r = self.state, self.rows
+        out = {"step": np.int64(self.step_count), "dt": np.float64(self.dt),
+               "blade_velocity": self.blade_velocity.copy(), "rows.capacity": np.int64(r.capacity)}
+        for src, _ in s.permuted:
+            out["state." + self._field_name(src)] = src.to_numpy()
+        names = ["count", "index", "reference"] + (["history"] if self.effects.friction else [])
+        for name in names:
+            out["rows." + name] = getattr(r, name).to_numpy()
+        return out
+
+    def _field_name(self, f):
+        for name, value in vars(self.state).items():
+            if value is f:
+                return name
+        raise KeyError(f)
+
+    def load_state_dict(self, d: dict):
+        s, r = self.state, self.rows
+        if int(d["rows.capacity"]) != r.capacity:
+            raise ValueError("state was saved with another neighbour capacity")
+        if abs(float(d["dt"]) - self.dt) > 1e-15 * self.dt:
+            raise ValueError(f"state was saved with dt = {float(d['dt'])}, engine has {self.dt}")
+        for src, _ in s.permuted:
+            key = "state." + self._field_name(src)
+            if key not in d:
+                raise ValueError(f"state lacks {key} (saved with other effects?)")
+            src.from_numpy(_as_field_dtype(src, d[key]))
+        for name in ["count", "index", "reference"] + (["history"] if self.effects.friction else []):
+            f = getattr(r, name)
+            f.from_numpy(_as_field_dtype(f, d["rows." + name]))
+        self.step_count = int(d["step"])
+        self.blade_velocity = np.asarray(d["blade_velocity"], dtype=np.float64)
 
     # ---------------------------------------------------------------- diagnostics
     def kinetic_energy(self) -> float:

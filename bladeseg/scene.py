@@ -514,7 +514,7 @@ class Scene:
                 note = f.metadata.get("doc", "")
                 comment = f"# [{unit}] {note}" if unit != "-" else f"# {note}"
                 if value is None:
-                    rows.append((f"# {f.name} =", f"{comment} (unset)"))
+                    rows.append((f"# {f.name} = <unset>", comment))
                 else:
                     rows.append((f"{f.name} = {_toml_scalar(value)}", comment))
             width = max(len(r[0]) for r in rows)
