@@ -221,16 +221,55 @@ def test_box_and_meta(tiny, tiny_built):
 
 
 def test_initial_grid_is_mixed_layer_by_layer(demo_built):
+    # Each cell holds one large sphere or a 2x2x2 block of small ones; every full
+    # layer holds its share of large cells (to rounding).
     scene = S.preset("demo")
     grid = S.bed_grid(scene)
+    assert grid.small_block == 2
+    assert grid.n_large_cells == scene.n_large
+    assert grid.n_small_cells == -(-scene.n_small // 8)
     bed = ~demo_built.is_kinematic
     layer = np.floor((demo_built.position[bed, 1] - grid.y0) / grid.sy).astype(int)
+    assert layer.min() == 0 and layer.max() == grid.layers - 1
     large = demo_built.kind[bed] == K.LARGE
-    share = scene.n_large / scene.n_bed
+    share = grid.n_large_cells / grid.n_cells
     for j in range(grid.layers - 1):  # full layers
         in_layer = layer == j
-        assert in_layer.sum() == grid.per_layer
-        assert abs(large[in_layer].sum() - share * grid.per_layer) <= 1.0
+        n_large_cells = large[in_layer].sum()
+        n_small = (~large[in_layer]).sum()
+        assert abs(n_large_cells - share * grid.per_layer) <= 1.0
+        # all other cells hold full small blocks (only the last small cell may be partial)
+        assert 8 * (grid.per_layer - n_large_cells) - 7 <= n_small <= 8 * (grid.per_layer - n_large_cells)
+
+
+@pytest.mark.parametrize("which", ["tiny", "demo", "h5.7-r2.5"])
+def test_initial_grid_is_compact_and_unsegregated(which):
+    from bladeseg import analysis as A
+    scene = S.preset(which)
+    built = S.build_particles(scene)
+    grid = S.bed_grid(scene)
+    # Small spheres share cells, so the grid is at most about 2.5 bed depths tall
+    # (one sphere per cell made it about 9 h for h = 5.7 d_L).
+    assert grid.top - scene.wall_top < 2.6 * scene.h
+    y = A.segregation_index(built.position, built.radius, built.kind, scene.wall_top)
+    assert abs(y.segregation_index) < 0.03
+
+
+def test_small_spheres_too_big_for_octants_fall_back_to_one_per_cell():
+    scene = S.preset("tiny").with_overrides(["bed.d_small=6e-3"])
+    grid = S.bed_grid(scene)
+    assert grid.small_block == 1 and grid.n_small_cells == scene.n_small
+    built = S.build_particles(scene)
+    assert built.count("small") == scene.n_small and built.count("large") == scene.n_large
+    assert len(pairs_closer_than_contact(built, S.build_box(scene))[0]) == 0
+
+
+def test_partial_small_block_keeps_counts_exact():
+    for overrides in ([], ["bed.large_fraction=0.3"], ["seed=3", "bed.large_fraction=0.7"]):
+        scene = S.preset("tiny").with_overrides(overrides)
+        built = S.build_particles(scene)
+        assert (built.count("large"), built.count("small")) == (scene.n_large, scene.n_small)
+        assert len(pairs_closer_than_contact(built, S.build_box(scene))[0]) == 0
 
 
 def test_build_is_deterministic_from_seed(tiny, tiny_built):

@@ -1,0 +1,149 @@
+"""Engine mechanics: effects compiled on demand, capacities, errors,
+determinism, and neighbour bookkeeping."""
+import numpy as np
+import pytest
+
+from bladeseg import kinds as K
+from bladeseg.contact import ContactModel
+from bladeseg.effects import Effects
+from bladeseg.engine import Engine, InvalidStateError
+from bladeseg.particles import Box, ParticleArrays
+
+SOFT = ContactModel(contact_time=2e-3, restitution=0.8, friction=0.4)
+
+
+def small_pile(n_side=4, seed=0, jitter=0.3):
+    rng = np.random.default_rng(seed)
+    r = 2e-3
+    s = 2.05 * r
+    L = 6 * s
+    idx = np.array([(i, j, k) for i in range(n_side) for j in range(n_side) for k in range(n_side)], float)
+    pos = (idx + 0.5) * s + rng.uniform(-jitter, jitter, idx.shape) * 0.02 * r
+    pos[:, 1] += 2 * r
+    rad = r * rng.uniform(0.9, 1.0, len(pos))
+    kind = np.where(rng.random(len(pos)) < 0.5, K.SMALL, K.LARGE)
+    # a floor of frozen spheres
+    fx, fz = np.meshgrid((np.arange(12) + 0.5) * L / 12, (np.arange(12) + 0.5) * L / 12)
+    floor = np.stack([fx.ravel(), np.full(fx.size, 1e-3), fz.ravel()], 1)
+    p = ParticleArrays(np.vstack([pos, floor]), np.concatenate([rad, np.full(len(floor), 1e-3)]),
+                       np.concatenate([kind, np.full(len(floor), K.WALL)]))
+    return p, Box(L, 0.1, L)
+
+
+def test_effects_off_allocate_nothing():
+    p, box = small_pile()
+    e = Engine(p, box, SOFT, effects=Effects(friction=False, rotation=False))
+    assert e.memory_fields() == []
+    assert not hasattr(e.rows, "history") and not hasattr(e.state, "angular_velocity")
+    e.step(50)
+    assert e.contact_history() == {}
+    e.close()
+    e = Engine(p, box, SOFT)
+    assert set(e.memory_fields()) == {"angular_velocity", "torque", "inv_inertia", "history", "old_history"}
+    e.close()
+
+
+def test_multithreaded_run_is_bitwise_repeatable():
+    p, box = small_pile()
+    runs = []
+    for _ in range(2):
+        e = Engine(p, box, SOFT)
+        e.step(400)
+        runs.append((e.positions(), e.velocities(), e.angular_velocities()))
+        assert e.stats.rebuilds > 1
+        e.close()
+    for a, b in zip(*runs):
+        assert np.array_equal(a, b)
+
+
+def test_state_dict_resumes_bit_for_bit():
+    p, box = small_pile()
+    a = Engine(p, box, SOFT)
+    a.step(150)
+    saved = a.state_dict()
+    a.step(150)
+    b = Engine(p, box, SOFT, state=saved)
+    assert b.step_count == 150
+    b.step(150)
+    assert np.array_equal(a.positions(), b.positions())
+    assert np.array_equal(a.angular_velocities(), b.angular_velocities())
+    a.close(), b.close()
+
+
+def test_capacity_overflow_grows_and_keeps_history():
+    p, box = small_pile()
+    ref = Engine(p, box, SOFT)
+    ref.step(300)
+    e = Engine(p, box, SOFT, neighbor_capacity=2)
+    e.step(300)
+    assert e.stats.capacity_growths >= 1 and e.rows.capacity > 2
+    assert np.array_equal(ref.positions(), e.positions())
+    ref.close(), e.close()
+
+
+def test_kinematic_pairs_are_never_listed():
+    p, box = small_pile()
+    e = Engine(p, box, SOFT)
+    kind = e.state.kind.to_numpy()
+    count = e.rows.count.to_numpy()
+    assert np.all(count[kind >= K.FIRST_KINEMATIC] == 0)
+    e.close()
+
+
+def test_two_cell_periodic_direction_counts_each_pair_once():
+    # box of exactly two cells in x and z: a pair must appear once per row
+    r = 2e-3
+    p = ParticleArrays([[0.001, 0.01, 0.001], [0.0095, 0.01, 0.0095]], [r, r], [K.SMALL, K.SMALL])
+    e = Engine(p, Box(0.0105, 0.05, 0.0105), SOFT, effects=Effects(gravity=False, kinematic=False), skin=1e-3)
+    assert e.grid.ncx == 2 and e.grid.ncz == 2
+    idx, cnt = e.rows.index.to_numpy(), e.rows.count.to_numpy()
+    for i in range(2):
+        assert cnt[i] == 1
+    e.close()
+
+
+@pytest.mark.parametrize("bad, match", [
+    (dict(dt=1e-3), "t_c / 5"),
+    (dict(dt=-1e-5), "positive"),
+    (dict(skin=0.0), "skin"),
+    (dict(density=-1.0), "density"),
+])
+def test_bad_engine_input_is_refused(bad, match):
+    p, box = small_pile()
+    with pytest.raises(ValueError, match=match):
+        Engine(p, box, SOFT, **bad)
+
+
+def test_bad_particles_are_refused():
+    p, box = small_pile()
+    for mutate, match in ((lambda q: q.radius.__setitem__(0, 0.0), "radius"),
+                          (lambda q: q.position.__setitem__((1, 0), np.nan), "non-finite"),
+                          (lambda q: q.position.__setitem__((2, 1), 1.0), "outside")):
+        q = p.subset(np.ones(len(p), bool))
+        mutate(q)
+        with pytest.raises(ValueError, match=match):
+            Engine(q, box, SOFT)
+    with pytest.raises(ValueError, match="two neighbour"):
+        Engine(p, Box(0.005, 0.1, 0.05), SOFT)
+
+
+def test_escape_in_y_is_reported_with_step_and_particle():
+    r = 2e-3
+    p = ParticleArrays([[0.01, 0.04, 0.01], [0.03, 0.02, 0.03]], [r, r], [K.SMALL, K.SMALL],
+                       [[0, 3.0, 0], [0, 0, 0]])
+    e = Engine(p, Box(0.05, 0.05, 0.05), SOFT, effects=Effects(gravity=False, kinematic=False))
+    with pytest.raises(InvalidStateError, match=r"step \d+.*particle 0 .*left the domain"):
+        e.step(2000)
+    e.close()
+
+
+def test_nan_is_reported_with_step_and_particle():
+    r = 2e-3
+    p = ParticleArrays([[0.01, 0.02, 0.01], [0.03, 0.02, 0.03]], [r, r], [K.SMALL, K.SMALL])
+    e = Engine(p, Box(0.05, 0.05, 0.05), SOFT, effects=Effects(gravity=False, kinematic=False))
+    v = e.velocities()
+    v[1, 0] = np.nan
+    e.set_velocities(v)
+    with pytest.raises(InvalidStateError, match=r"step 1 .*particle 1 .*non-finite"):
+        e.step(5)
+    e.close()
