@@ -63,9 +63,12 @@ class ParticleState:
         self.inv_mass = ti.field(real)
         self.kind = ti.field(ti.i32)
         self.tag = ti.field(ti.i32)
+        # kinematic motion x = anchor + prescribed_velocity * t, in f64 whatever the
+        # precision, so the blade's position is exact to round-off of f64
         self.anchor = ti.field(vec64)
+        self.prescribed_velocity = ti.field(vec64)
         per_particle = [self.position, self.velocity, self.force, self.radius, self.mass,
-                        self.inv_mass, self.kind, self.tag, self.anchor]
+                        self.inv_mass, self.kind, self.tag, self.anchor, self.prescribed_velocity]
         if self.rotation:
             self.angular_velocity = ti.field(vec)
             self.torque = ti.field(vec)
@@ -73,7 +76,7 @@ class ParticleState:
             per_particle += [self.angular_velocity, self.torque, self.inv_inertia]
         _place(fb, self.n, *per_particle)
         permuted = [self.position, self.velocity, self.radius, self.mass, self.inv_mass,
-                    self.kind, self.tag, self.anchor]
+                    self.kind, self.tag, self.anchor, self.prescribed_velocity]
         if self.rotation:
             permuted += [self.angular_velocity, self.inv_inertia]
         scratch = [_like(f) for f in permuted]
@@ -283,6 +286,7 @@ class Engine:
         # anchors are where kinematic particles stand at t = 0
         t0 = self.time
         s.anchor.from_numpy(p.position - vel * t0 * kin[:, None])
+        s.prescribed_velocity.from_numpy(np.where(kin[:, None], vel, 0.0))
         s.force.fill(0)
         if s.rotation:
             w = p.angular_velocity.copy()
@@ -387,6 +391,9 @@ class Engine:
         v = s.velocity.to_numpy()
         v[blade] = self.blade_velocity
         s.velocity.from_numpy(v)
+        pv = s.prescribed_velocity.to_numpy()
+        pv[blade] = self.blade_velocity
+        s.prescribed_velocity.from_numpy(pv)
         anchor = s.anchor.to_numpy()
         anchor[blade] = s.position.to_numpy()[blade] - self.blade_velocity * self.time
         s.anchor.from_numpy(anchor)

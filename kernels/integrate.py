@@ -51,7 +51,7 @@ def advance(i, s: ti.template(), nl: ti.template(), dt, t_next, g, half_skin_sq)
             s.angular_velocity[i] += s.torque[i] * s.inv_inertia[i] * dtr
     else:
         if ti.static(s.kinematic):
-            p = wrap_periodic(s.anchor[i] + ti.cast(s.velocity[i], ti.f64) * t_next, s.lx, s.lz)
+            p = wrap_periodic(s.anchor[i] + s.prescribed_velocity[i] * t_next, s.lx, s.lz)
     s.position[i] = p
     moved = minimum_image(p - nl.reference[i], s.lx, s.lz).norm_sqr()
     valid = (moved == moved) and (moved < 1e300) and (0.0 <= p[1] <= s.ly)
@@ -80,7 +80,7 @@ def step(s: ti.template(), nl: ti.template(), dt: ti.f64, t_next: ti.f64,
 def place_kinematic(s: ti.template(), t: ti.f64):
     for i in range(s.n):
         if s.kind[i] >= FIRST_KINEMATIC:
-            s.position[i] = wrap_periodic(s.anchor[i] + ti.cast(s.velocity[i], ti.f64) * t, s.lx, s.lz)
+            s.position[i] = wrap_periodic(s.anchor[i] + s.prescribed_velocity[i] * t, s.lx, s.lz)
 
 
 @ti.kernel
