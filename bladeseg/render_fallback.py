@@ -10,8 +10,11 @@ backends can be compared pixel class by pixel class:
   ``depth_centre - r * n_z``, and a z-buffer keeps the nearest surface, so
   spheres that overlap slightly (as touching DEM particles do) intersect as in
   GGUI rather than being stacked in draw order;
-* shading is ``colour * (ambient + (1 - ambient) * n_z)``: ambient light plus
-  one light at the eye, which is what the GGUI scene is given.
+* shading is GGUI's Lambertian model for the scene it is given: ambient
+  light plus one point light at the eye, ``colour * (ambient + (1 - ambient)
+  * max(N.L, 0))`` with the sprite's normal ``N = (u, v, n_z)`` in camera
+  space (``u, v`` the offsets from the disc centre in radii) and ``L`` the
+  direction from that surface point to the eye.
 
 Work is vectorised per group of spheres with the same bounding-box size, so
 the cost is a few numpy passes over the covered pixels, not a Python loop over
@@ -21,42 +24,59 @@ from __future__ import annotations
 
 import numpy as np
 
-# Bound on the candidate pixels processed in one numpy pass (memory ~ 10 x this x 8 bytes).
+# Bound on the candidate pixels processed in one numpy pass (a few arrays of this size).
 _MAX_CANDIDATES_PER_PASS = 2_000_000
 
 
 def rasterise_spheres(camera, centres, radii, colours, background, ambient=0.5) -> np.ndarray:
     """Draw shaded spheres; return an (H, W, 3) uint8 image.
 
-    ``camera`` provides ``width``, ``height``, ``project(points) -> (col, row,
-    depth)`` in continuous pixel coordinates (pixel ``i`` spans ``[i, i+1)``,
-    rows from the top, depth growing away from the eye) and
-    ``sprite_radius_px(points, radii)``. ``colours`` is (n, 3) in [0, 1].
+    ``camera`` provides ``width``, ``height``, ``eye``, ``right``, ``up``,
+    ``forward``, ``project(points) -> (col, row, depth)`` in continuous pixel
+    coordinates (pixel ``i`` spans ``[i, i+1)``, rows from the top, depth
+    growing away from the eye) and ``sprite_radius_px(points, radii)``.
+    ``colours`` is (n, 3) in [0, 1].
     """
     width, height = int(camera.width), int(camera.height)
     centres = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
     radii = np.asarray(radii, dtype=np.float64).reshape(-1)
     colours = np.asarray(colours, dtype=np.float64).reshape(-1, 3)
-    image = np.empty((height * width, 3), dtype=np.float64)
-    image[:] = np.asarray(background, dtype=np.float64)
+    image = np.empty((height * width, 3), dtype=np.uint8)
+    image[:] = _to_uint8(np.asarray(background, dtype=np.float64))
     if len(centres):
         fragments = _fragments(camera, centres, radii, width, height)
         if fragments is not None:
-            pixel, depth, owner, n_z = fragments
+            pixel, depth, owner, u, v, n_z = fragments
             nearest = np.full(height * width, np.inf)
             np.minimum.at(nearest, pixel, depth)
-            front = depth <= nearest[pixel]
-            shade = ambient + (1.0 - ambient) * n_z[front]
-            image[pixel[front]] = colours[owner[front]] * shade[:, None]
-    return _to_uint8(image.reshape(height, width, 3))
+            front = np.nonzero(depth <= nearest[pixel])[0]
+            pixel, owner = pixel[front], owner[front]
+            diffuse = _eye_light(camera, centres, radii, owner, u[front], v[front], n_z[front])
+            shade = ambient + (1.0 - ambient) * diffuse
+            image[pixel] = _to_uint8(colours[owner] * shade[:, None])
+    return image.reshape(height, width, 3)
 
 
-def _to_uint8(image: np.ndarray) -> np.ndarray:
-    return np.rint(np.clip(image, 0.0, 1.0) * 255.0).astype(np.uint8)
+def _eye_light(camera, centres, radii, owner, u, v, n_z):
+    """max(N.L, 0) for a point light at the eye, in camera space (x right,
+    y up, the eye at the origin looking down -z)."""
+    from_eye = centres - camera.eye
+    # Camera-space centres once per sphere, gathered per pixel afterwards.
+    cx, cy, cz = from_eye @ camera.right, from_eye @ camera.up, -(from_eye @ camera.forward)
+    r = radii[owner]
+    sx = cx[owner] + u * r
+    sy = cy[owner] + v * r
+    sz = cz[owner] + n_z * r
+    dot = -(sx * u + sy * v + sz * n_z) / np.sqrt(sx * sx + sy * sy + sz * sz)
+    return np.maximum(dot, 0.0)
+
+
+def _to_uint8(values: np.ndarray) -> np.ndarray:
+    return (np.clip(values, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
 
 def _fragments(camera, centres, radii, width, height):
-    """(pixel index, surface depth, sphere index, n_z) of every covered pixel."""
+    """(pixel index, surface depth, sphere index, u, v, n_z) of every covered pixel."""
     col, row, depth = camera.project(centres)
     r_px = camera.sprite_radius_px(centres, radii)
     on_screen = ((r_px > 0) & np.isfinite(col) & np.isfinite(row) & (depth > 0)
@@ -79,8 +99,7 @@ def _fragments(camera, centres, radii, width, height):
     pixel = np.concatenate([p[0] for p in parts])
     if len(pixel) == 0:
         return None
-    return (pixel, np.concatenate([p[1] for p in parts]),
-            np.concatenate([p[2] for p in parts]), np.concatenate([p[3] for p in parts]))
+    return (pixel,) + tuple(np.concatenate([p[i] for p in parts]) for i in range(1, 6))
 
 
 def _group_fragments(members, offsets, col, row, depth, r_px, radii, width, height):
@@ -89,9 +108,10 @@ def _group_fragments(members, offsets, col, row, depth, r_px, radii, width, heig
     cx, cy, r = col[members], row[members], r_px[members]
     ix = np.floor(cx).astype(np.int64)[:, None] + offsets
     iy = np.floor(cy).astype(np.int64)[:, None] + offsets
-    dx2 = (ix + 0.5 - cx[:, None]) ** 2
-    dy2 = (iy + 0.5 - cy[:, None]) ** 2
-    rho2 = (dy2[:, :, None] + dx2[:, None, :]) / (r * r)[:, None, None]
+    # Offsets of pixel centres from the disc centre in radii; v points up.
+    u = ((ix + 0.5 - cx[:, None]) / r[:, None]).astype(np.float32)
+    v = ((cy[:, None] - (iy + 0.5)) / r[:, None]).astype(np.float32)
+    rho2 = v[:, :, None] ** 2 + u[:, None, :] ** 2
     inside = ((rho2 < 1.0)
               & ((ix >= 0) & (ix < width))[:, None, :]
               & ((iy >= 0) & (iy < height))[:, :, None])
@@ -100,4 +120,4 @@ def _group_fragments(members, offsets, col, row, depth, r_px, radii, width, heig
     pixel = iy[k, yy] * width + ix[k, xx]
     owner = members[k]
     surface_depth = depth[owner] - radii[owner] * n_z
-    return pixel, surface_depth, owner, n_z
+    return pixel, surface_depth, owner, u[k, xx], v[k, yy], n_z
