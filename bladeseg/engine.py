@@ -143,14 +143,21 @@ class CellGrid:
 class NeighborRows:
     """Verlet rows with an explicit capacity (partners per particle)."""
 
-    def __init__(self, n: int, capacity: int, real, friction: bool):
+    def __init__(self, n: int, capacity: int, real, friction: bool, rotation: bool):
         self.capacity = int(capacity)
+        if n * self.capacity >= 2 ** 31:
+            raise CapacityError(f"{n} particles x {capacity} partners overflows 32-bit row slots")
         fb = ti.FieldsBuilder()
         self.count, self.old_count = ti.field(ti.i32), ti.field(ti.i32)
+        self.reverse_count, self.index_of_tag = ti.field(ti.i32), ti.field(ti.i32)
         self.reference = ti.Vector.field(3, ti.f64)
-        _place(fb, int(n), self.count, self.old_count, self.reference)
-        self.index, self.old_tag = ti.field(ti.i32), ti.field(ti.i32)
-        rows = [self.index, self.old_tag]
+        _place(fb, int(n), self.count, self.old_count, self.reverse_count, self.index_of_tag, self.reference)
+        self.index, self.old_tag, self.reverse_slot = ti.field(ti.i32), ti.field(ti.i32), ti.field(ti.i32)
+        self.pair_force = ti.Vector.field(3, real)
+        rows = [self.index, self.old_tag, self.reverse_slot, self.pair_force]
+        if rotation:
+            self.pair_torque = ti.Vector.field(3, real)
+            rows.append(self.pair_torque)
         if friction:
             self.history = ti.Vector.field(3, real)
             self.old_history = ti.Vector.field(3, real)
@@ -217,7 +224,7 @@ class Engine:
         cap = neighbor_capacity or self._estimate_capacity(particles)
         if state is not None:
             cap = int(state["rows.capacity"])
-        self.rows = NeighborRows(self.n, cap, self.rt.real, self.effects.friction)
+        self.rows = NeighborRows(self.n, cap, self.rt.real, self.effects.friction, self.effects.rotation)
         self._load(particles)
         if state is not None:
             self.load_state_dict(state)
@@ -312,6 +319,8 @@ class Engine:
         kn.scatter_permuted(s)
         while True:
             kn.build_rows(s, g, self.rows, self.skin)
+            if int(self.rows.needed[None]) == 0:
+                kn.build_reverse(s, self.rows)
             needed = int(self.rows.needed[None])
             if needed == 0:
                 break
@@ -339,7 +348,7 @@ class Engine:
         if self.effects.friction:
             keep["old_history"] = old.old_history.to_numpy()
         old.destroy()
-        rows = NeighborRows(self.n, new_cap, self.rt.real, self.effects.friction)
+        rows = NeighborRows(self.n, new_cap, self.rt.real, self.effects.friction, self.effects.rotation)
         rows.old_count.from_numpy(keep["old_count"])
         rows.reference.from_numpy(keep["reference"])
         pad = np.zeros((self.n, new_cap), dtype=np.int32)
@@ -432,6 +441,8 @@ class Engine:
         for name in ["count", "index", "reference"] + (["history"] if self.effects.friction else []):
             f = getattr(r, name)
             f.from_numpy(_as_field_dtype(f, d["rows." + name]))
+        r.needed[None] = 0
+        kn.build_reverse(s, r)
         self.step_count = int(d["step"])
         self.blade_velocity = np.asarray(d["blade_velocity"], dtype=np.float64)
 
@@ -483,7 +494,8 @@ class Engine:
             s.angular_velocity.from_numpy(cw.astype(self.rt.np_real))
 
     def contact_history(self):
-        """{(tag_i, tag_j): beta} for every row entry with non-zero history."""
+        """{(tag_i, tag_j): beta_ij} for every pair with non-zero history, both
+        orientations (beta_ji = -beta_ij)."""
         if not self.effects.friction:
             return {}
         tag = self.state.tag.to_numpy()
@@ -495,14 +507,16 @@ class Engine:
             for k in range(cnt[i]):
                 h = hist[i, k]
                 if np.any(h != 0):
-                    out[(int(tag[i]), int(tag[idx[i, k]]))] = h.astype(np.float64)
+                    a, b = int(tag[i]), int(tag[idx[i, k]])
+                    out[(a, b)] = h.astype(np.float64)
+                    out[(b, a)] = -h.astype(np.float64)
         return out
 
     def memory_fields(self):
         """Names of the optional fields that exist (for effect tests)."""
         names = []
         for obj in (self.state, self.rows):
-            for a in ("angular_velocity", "torque", "inv_inertia", "history", "old_history"):
+            for a in ("angular_velocity", "torque", "inv_inertia", "pair_torque", "history", "old_history"):
                 if hasattr(obj, a):
                     names.append(a)
         return names

@@ -218,12 +218,11 @@ def total_energy(e: Engine) -> float:
     spring = 0.0
     for i in range(e.n):
         for k in range(cnt[i]):
-            j = idx[i, k]
-            if j > i:
-                d = e.box.minimum_image(x[i] - x[j])
-                ov = r[i] + r[j] - np.linalg.norm(d)
-                if ov > 0:
-                    spring += 0.5 * kn_m * m[i] * m[j] / (m[i] + m[j]) * ov * ov
+            j = idx[i, k]  # half rows: each pair once
+            d = e.box.minimum_image(x[i] - x[j])
+            ov = r[i] + r[j] - np.linalg.norm(d)
+            if ov > 0:
+                spring += 0.5 * kn_m * m[i] * m[j] / (m[i] + m[j]) * ov * ov
     return kinetic + spring
 
 

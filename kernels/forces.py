@@ -1,11 +1,11 @@
 """Pair forces over the Verlet rows (spec section 2).
 
-Each free particle sums the forces of all its partners from its own full row:
-no atomics, so summation order is fixed and runs are bitwise repeatable. The
-pair law is written so that the (i, j) and (j, i) evaluations mirror each
-other exactly in floating point (n, V_ij and the stretch all flip sign), which
-keeps Newton's third law to round-off without sharing a half list. Pairs with
-a kinematic partner are evaluated once, from the free side.
+Each pair is evaluated once, by the owner of its half row (kernels/neighbor.py),
+which adds the force to itself and leaves the partner's share (-f, and the
+partner's torque) in the row slot's pair buffer; the partner gathers those
+through its reverse slots in the integration loop. No atomics: summation
+order is fixed, runs are bitwise repeatable with any number of threads, and
+Newton's third law holds exactly.
 
 Effects enter through ``ti.static`` switches on the state object ``s``:
 ``s.friction`` (tangential spring with history), ``s.rotation`` (angular
@@ -26,7 +26,8 @@ TANGENTIAL_RATIO = 2.0 / 7.0
 
 @ti.func
 def sum_pair_forces(i, s: ti.template(), nl: ti.template(), dt):
-    """Force and torque on free particle i from its row; updates the row's history."""
+    """Force and torque on free particle i from its row; updates the row's
+    history and leaves each free partner's share in the pair buffer."""
     if s.kind[i] < FIRST_KINEMATIC:
         xi = s.position[i]
         ri = s.radius[i]
@@ -58,7 +59,8 @@ def sum_pair_forces(i, s: ti.template(), nl: ti.template(), dt):
                 rel = surface_relative_velocity(vi, s.velocity[j], wi, wj, ri, rj, n)
                 vn = rel.dot(n)
                 fn = normal_force(overlap, vn, k_n, gamma_n, m_eff, s.clamp)
-                f += fn * n
+                f_pair = fn * n
+                t_partner = ti.Vector.zero(s.real, 3)
                 if ti.static(s.friction):
                     v_t = rel - vn * n
                     beta = rotate_history(nl.history[i, k], n)
@@ -66,20 +68,51 @@ def sum_pair_forces(i, s: ti.template(), nl: ti.template(), dt):
                                                  TANGENTIAL_RATIO * k_n, TANGENTIAL_RATIO * gamma_n,
                                                  m_eff, s.mu[ki, kj], ti.abs(fn))
                     nl.history[i, k] = beta
-                    f += f_t
+                    f_pair += f_t
                     if ti.static(s.rotation):
                         t += -ri * n.cross(f_t)
-            elif ti.static(s.friction):
-                nl.history[i, k] = ti.Vector.zero(s.real, 3)
+                        t_partner = -rj * n.cross(f_t)
+                f += f_pair
+                nl.pair_force[i, k] = f_pair
+                if ti.static(s.rotation):
+                    nl.pair_torque[i, k] = t_partner
+            else:
+                nl.pair_force[i, k] = ti.Vector.zero(s.real, 3)
+                if ti.static(s.rotation):
+                    nl.pair_torque[i, k] = ti.Vector.zero(s.real, 3)
+                if ti.static(s.friction):
+                    nl.history[i, k] = ti.Vector.zero(s.real, 3)
         s.force[i] = f
         if ti.static(s.rotation):
             s.torque[i] = t
 
 
+@ti.func
+def partner_share(j, s: ti.template(), nl: ti.template()):
+    """(force, torque) on free particle j from the pairs other rows own."""
+    f = ti.Vector.zero(s.real, 3)
+    t = ti.Vector.zero(s.real, 3)
+    for m in range(nl.reverse_count[j]):
+        slot = nl.reverse_slot[j, m]
+        i = slot // nl.capacity
+        k = slot - i * nl.capacity
+        f -= nl.pair_force[i, k]
+        if ti.static(s.rotation):
+            t += nl.pair_torque[i, k]
+    return f, t
+
+
 @ti.kernel
 def compute_forces(s: ti.template(), nl: ti.template(), dt: ti.f64):
+    """Total force (and torque) on every free particle, into s.force/s.torque."""
     for i in range(s.n):
         sum_pair_forces(i, s, nl, dt)
+    for j in range(s.n):
+        if s.kind[j] < FIRST_KINEMATIC:
+            f, t = partner_share(j, s, nl)
+            s.force[j] += f
+            if ti.static(s.rotation):
+                s.torque[j] += t
 
 
 @ti.kernel

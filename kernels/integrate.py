@@ -14,7 +14,7 @@ import taichi as ti
 
 from bladeseg.kinds import FIRST_KINEMATIC
 
-from .forces import sum_pair_forces
+from .forces import partner_share, sum_pair_forces
 from .neighbor import minimum_image
 
 NEEDS_REBUILD = 1
@@ -40,15 +40,17 @@ def advance(i, s: ti.template(), nl: ti.template(), dt, t_next, g, half_skin_sq)
     p = s.position[i]
     if s.kind[i] < FIRST_KINEMATIC:
         dtr = ti.cast(dt, s.real)
+        f_share, t_share = partner_share(i, s, nl)
+        force = s.force[i] + f_share
         v = s.velocity[i]
         if ti.static(s.gravity):
-            v += (s.force[i] * s.inv_mass[i] + g) * dtr
+            v += (force * s.inv_mass[i] + g) * dtr
         else:
-            v += s.force[i] * s.inv_mass[i] * dtr
+            v += force * s.inv_mass[i] * dtr
         s.velocity[i] = v
         p = wrap_periodic(p + ti.cast(v, ti.f64) * dt, s.lx, s.lz)
         if ti.static(s.rotation):
-            s.angular_velocity[i] += s.torque[i] * s.inv_inertia[i] * dtr
+            s.angular_velocity[i] += (s.torque[i] + t_share) * s.inv_inertia[i] * dtr
     else:
         if ti.static(s.kinematic):
             p = wrap_periodic(s.anchor[i] + s.prescribed_velocity[i] * t_next, s.lx, s.lz)

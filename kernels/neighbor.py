@@ -14,7 +14,14 @@ Objects passed as ``ti.template()``:
          cell_count, cell_start, fill, cell_of, perm.
   ``nl`` neighbour rows (bladeseg.engine.NeighborRows): capacity, count,
          index, history (with friction), old_count, old_tag, old_history,
-         reference, needed, lost.
+         reverse_count, reverse_slot, reference, needed, lost.
+
+Rows are half lists: a pair of free particles is stored once, in the row of
+the lower index (its owner), which keeps its tangential history and computes
+its force; a pair with a kinematic partner is stored in the free particle's
+row. ``reverse_slot`` lists, for each free particle, the row slots
+(``owner * capacity + k``) where it is the partner, so it can gather its
+share of the pair forces without atomics, in a fixed order.
 """
 import taichi as ti
 
@@ -90,9 +97,9 @@ def scatter_permuted(s: ti.template()):
 
 @ti.kernel
 def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f64):
-    """Full Verlet rows: every free particle lists all partners within
-    R_i + R_j + skin; kinematic particles own no row, so kinematic pairs
-    (wall-wall, wall-blade, blade-blade) are never formed."""
+    """Half Verlet rows: free particle p lists the free partners q > p and all
+    kinematic partners within R_p + R_q + skin; kinematic particles own no
+    row, so kinematic pairs (wall-wall, wall-blade, blade-blade) never form."""
     nl.needed[None] = 0
     for p in range(s.n):
         count = 0
@@ -108,7 +115,7 @@ def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f
                             c = cell_id((cx + ox) % g.ncx, ny, (cz + oz) % g.ncz, g)
                             start = g.cell_start[c]
                             for q in range(start, start + g.cell_count[c]):
-                                if q != p:
+                                if q > p or s.kind[q] >= FIRST_KINEMATIC:
                                     d = minimum_image(xp - s.position[q], s.lx, s.lz)
                                     reach = rp + ti.cast(s.radius[q], ti.f64) + skin
                                     if d.norm_sqr() < reach * reach:
@@ -121,14 +128,39 @@ def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f
 
 
 @ti.kernel
+def build_reverse(s: ti.template(), nl: ti.template()):
+    """For each free particle, the slots of the rows where it is the partner,
+    appended in row order (serial: deterministic gather order)."""
+    for j in range(s.n):
+        nl.reverse_count[j] = 0
+    ti.loop_config(serialize=True)
+    for i in range(s.n):
+        for k in range(nl.count[i]):
+            j = nl.index[i, k]
+            if s.kind[j] < FIRST_KINEMATIC:
+                m = nl.reverse_count[j]
+                if m < nl.capacity:
+                    nl.reverse_slot[j, m] = i * nl.capacity + k
+                else:
+                    ti.atomic_max(nl.needed[None], m + 1)
+                nl.reverse_count[j] = m + 1
+    for j in range(s.n):
+        nl.reverse_count[j] = ti.min(nl.reverse_count[j], nl.capacity)
+
+
+@ti.kernel
 def carry_history(s: ti.template(), nl: ti.template()):
     """Give each new row entry the tangential history its pair had before the
-    rebuild (matched by particle tag, so periodic wraps and re-ordering are
-    harmless). Only entries in contact carry history, so only they are searched."""
+    rebuild, matched by particle tag (periodic wraps and re-ordering are
+    harmless). Re-ordering can hand a pair to its other particle: then the
+    history moves to that row with its sign flipped (beta_ji = -beta_ij).
+    Only entries in contact carry history, so only they are searched."""
     nl.lost[None] = 0
     for p in range(s.n):
         for k in range(nl.count[p]):
             nl.history[p, k] = ti.Vector.zero(nl.history.dtype, 3)
+        nl.index_of_tag[s.tag[p]] = p
+    for p in range(s.n):
         for ko in range(nl.old_count[p]):
             h = nl.old_history[p, ko]
             if h.norm_sqr() > 0.0:
@@ -138,6 +170,12 @@ def carry_history(s: ti.template(), nl: ti.template()):
                     if not found and s.tag[nl.index[p, k]] == tag:
                         nl.history[p, k] = h
                         found = True
+                if not found:
+                    q = nl.index_of_tag[tag]
+                    for k in range(nl.count[q]):
+                        if not found and nl.index[q, k] == p:
+                            nl.history[q, k] = -h
+                            found = True
                 if not found:
                     nl.lost[None] += 1
 

@@ -39,7 +39,8 @@ def test_effects_off_allocate_nothing():
     assert e.contact_history() == {}
     e.close()
     e = Engine(p, box, SOFT)
-    assert set(e.memory_fields()) == {"angular_velocity", "torque", "inv_inertia", "history", "old_history"}
+    assert set(e.memory_fields()) == {"angular_velocity", "torque", "inv_inertia", "pair_torque",
+                                      "history", "old_history"}
     e.close()
 
 
@@ -97,8 +98,7 @@ def test_two_cell_periodic_direction_counts_each_pair_once():
     e = Engine(p, Box(0.0105, 0.05, 0.0105), SOFT, effects=Effects(gravity=False, kinematic=False), skin=1e-3)
     assert e.grid.ncx == 2 and e.grid.ncz == 2
     idx, cnt = e.rows.index.to_numpy(), e.rows.count.to_numpy()
-    for i in range(2):
-        assert cnt[i] == 1
+    assert cnt.sum() == 1  # half rows: the pair once, in one row
     e.close()
 
 
