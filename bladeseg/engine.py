@@ -88,8 +88,12 @@ class ParticleState:
         _place(fb, (K.N_KINDS, K.N_KINDS), self.kn_per_mass, self.gamma_n, self.mu)
         self.status = ti.field(ti.i32)
         self.bad_index = ti.field(ti.i32)
-        fb.place(self.status, self.bad_index)
+        # box lengths as f64 data, not kernel constants: a Python float inlined
+        # into a kernel takes the default (possibly f32) precision
+        self.box = ti.Vector.field(3, ti.f64)
+        fb.place(self.status, self.bad_index, self.box)
         self._tree = fb.finalize()
+        self.box[None] = [self.lx, self.ly, self.lz]
 
     def destroy(self):
         self._tree.destroy()
@@ -133,7 +137,10 @@ class CellGrid:
         _place(fb, ncell, self.cell_count, self.cell_start, self.fill)
         self.cell_of, self.perm = ti.field(ti.i32), ti.field(ti.i32)
         _place(fb, int(n), self.cell_of, self.perm)
+        self.cell_size = ti.Vector.field(3, ti.f64)
+        fb.place(self.cell_size)
         self._tree = fb.finalize()
+        self.cell_size[None] = [self.cell_size_x, self.cell_size_y, self.cell_size_z]
 
     def destroy(self):
         self._tree.destroy()

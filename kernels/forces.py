@@ -41,7 +41,7 @@ def sum_pair_forces(i, s: ti.template(), nl: ti.template(), dt):
             wi = s.angular_velocity[i]
         for k in range(nl.count[i]):
             j = nl.index[i, k]
-            d64 = minimum_image(xi - s.position[j], s.lx, s.lz)
+            d64 = minimum_image(xi - s.position[j], s.box[None][0], s.box[None][2])
             dist64 = d64.norm()
             rj = s.radius[j]
             # overlap from f64 positions: in f32 the difference of two
@@ -122,7 +122,7 @@ def max_overlap(s: ti.template(), nl: ti.template()) -> ti.f64:
     for i in range(s.n):
         for k in range(nl.count[i]):
             j = nl.index[i, k]
-            d = minimum_image(s.position[i] - s.position[j], s.lx, s.lz)
+            d = minimum_image(s.position[i] - s.position[j], s.box[None][0], s.box[None][2])
             ov = ti.cast(s.radius[i], ti.f64) + ti.cast(s.radius[j], ti.f64) - d.norm()
             ti.atomic_max(worst, ov)
     return worst
@@ -134,7 +134,7 @@ def count_contacts(s: ti.template(), nl: ti.template()) -> ti.i32:
     for i in range(s.n):
         for k in range(nl.count[i]):
             j = nl.index[i, k]
-            d = minimum_image(s.position[i] - s.position[j], s.lx, s.lz)
+            d = minimum_image(s.position[i] - s.position[j], s.box[None][0], s.box[None][2])
             if ti.cast(s.radius[i], ti.f64) + ti.cast(s.radius[j], ti.f64) - d.norm() > 0.0:
                 total += 1
     return total

@@ -22,6 +22,14 @@ INVALID_STATE = 2
 
 
 @ti.func
+def is_finite(x):
+    """False for NaN and +-inf, from the exponent bits: Taichi compiles with
+    fast math, under which ``x == x`` may be folded to True."""
+    bits = ti.bit_cast(ti.cast(x, ti.f64), ti.u64)
+    return ((bits >> 52) & 0x7FF) != 0x7FF
+
+
+@ti.func
 def wrap_periodic(p, lx, lz):
     p[0] -= lx * ti.floor(p[0] / lx)
     p[2] -= lz * ti.floor(p[2] / lz)
@@ -48,15 +56,15 @@ def advance(i, s: ti.template(), nl: ti.template(), dt, t_next, g, half_skin_sq)
         else:
             v += force * s.inv_mass[i] * dtr
         s.velocity[i] = v
-        p = wrap_periodic(p + ti.cast(v, ti.f64) * dt, s.lx, s.lz)
+        p = wrap_periodic(p + ti.cast(v, ti.f64) * dt, s.box[None][0], s.box[None][2])
         if ti.static(s.rotation):
             s.angular_velocity[i] += (s.torque[i] + t_share) * s.inv_inertia[i] * dtr
     else:
         if ti.static(s.kinematic):
-            p = wrap_periodic(s.anchor[i] + s.prescribed_velocity[i] * t_next, s.lx, s.lz)
+            p = wrap_periodic(s.anchor[i] + s.prescribed_velocity[i] * t_next, s.box[None][0], s.box[None][2])
     s.position[i] = p
-    moved = minimum_image(p - nl.reference[i], s.lx, s.lz).norm_sqr()
-    valid = (moved == moved) and (moved < 1e300) and (0.0 <= p[1] <= s.ly)
+    moved = minimum_image(p - nl.reference[i], s.box[None][0], s.box[None][2]).norm_sqr()
+    valid = is_finite(moved) and (0.0 <= p[1] <= s.box[None][1])
     if not (moved <= half_skin_sq):
         s.status[None] |= NEEDS_REBUILD
     if not valid:
@@ -82,7 +90,7 @@ def step(s: ti.template(), nl: ti.template(), dt: ti.f64, t_next: ti.f64,
 def place_kinematic(s: ti.template(), t: ti.f64):
     for i in range(s.n):
         if s.kind[i] >= FIRST_KINEMATIC:
-            s.position[i] = wrap_periodic(s.anchor[i] + s.prescribed_velocity[i] * t, s.lx, s.lz)
+            s.position[i] = wrap_periodic(s.anchor[i] + s.prescribed_velocity[i] * t, s.box[None][0], s.box[None][2])
 
 
 @ti.kernel

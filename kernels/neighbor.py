@@ -37,9 +37,9 @@ def minimum_image(d, lx, lz):
 
 @ti.func
 def cell_coords(p, g: ti.template()):
-    cx = ti.cast(ti.floor(p[0] / g.cell_size_x), ti.i32) % g.ncx
-    cy = ti.min(ti.max(ti.cast(ti.floor(p[1] / g.cell_size_y), ti.i32), 0), g.ncy - 1)
-    cz = ti.cast(ti.floor(p[2] / g.cell_size_z), ti.i32) % g.ncz
+    cx = ti.cast(ti.floor(p[0] / g.cell_size[None][0]), ti.i32) % g.ncx
+    cy = ti.min(ti.max(ti.cast(ti.floor(p[1] / g.cell_size[None][1]), ti.i32), 0), g.ncy - 1)
+    cz = ti.cast(ti.floor(p[2] / g.cell_size[None][2]), ti.i32) % g.ncz
     return cx, cy, cz
 
 
@@ -116,7 +116,7 @@ def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f
                             start = g.cell_start[c]
                             for q in range(start, start + g.cell_count[c]):
                                 if q > p or s.kind[q] >= FIRST_KINEMATIC:
-                                    d = minimum_image(xp - s.position[q], s.lx, s.lz)
+                                    d = minimum_image(xp - s.position[q], s.box[None][0], s.box[None][2])
                                     reach = rp + ti.cast(s.radius[q], ti.f64) + skin
                                     if d.norm_sqr() < reach * reach:
                                         if count < nl.capacity:
