@@ -273,14 +273,15 @@ class Engine:
             raise ValueError(f"skin must be a positive length, got {skin!r}")
 
     def _estimate_capacity(self, p: ParticleArrays) -> int:
-        """Partners of the largest free sphere in a dense packing of the smallest
-        spheres, with margin: an upper bound in ordinary beds."""
+        """Partners of the largest free sphere in a random packing (phi = 0.64)
+        of the smallest free spheres within reach, plus a few wall/blade
+        spheres, with 25 % margin. Rows grow automatically past it."""
         free = ~p.is_kinematic
         big = float(p.radius[free].max())
-        small = float(p.radius.min())
+        small = float(p.radius[free].min())
         reach = big + small + self.skin
         shell = (reach ** 3 - big ** 3) / small ** 3
-        return int(min(self.MAX_CAPACITY, max(16, math.ceil(0.74 * shell * 1.3 + 4))))
+        return int(min(self.MAX_CAPACITY, max(16, math.ceil(0.64 * shell * 1.25 + 8))))
 
     def _load(self, p: ParticleArrays):
         s = self.state
