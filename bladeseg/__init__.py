@@ -1,2 +1,29 @@
-"""bladeseg: DEM simulation of granular size segregation driven by a moving subsurface blade."""
+"""bladeseg: DEM simulation of granular size segregation driven by a moving subsurface blade.
+
+Top-level names are imported lazily (``import bladeseg`` does not start Taichi):
+``bladeseg.run_scene``, ``bladeseg.Run``, ``bladeseg.Scene``, ``bladeseg.preset``,
+``bladeseg.list_presets``, ``bladeseg.read_metrics``, ``bladeseg.refit``.
+"""
 __version__ = "0.1.0"
+
+_LAZY = {
+    "run_scene": "run", "Run": "run", "RunError": "run", "RunInterrupted": "run",
+    "read_metrics": "run", "read_profiles": "run", "refit": "run",
+    "Scene": "scene", "preset": "scene", "list_presets": "scene",
+}
+
+__all__ = ["__version__", *_LAZY]
+
+
+def __getattr__(name):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'bladeseg' has no attribute {name!r}")
+    import importlib
+    value = getattr(importlib.import_module(f"bladeseg.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -77,7 +77,7 @@ GRID_GAP_FRACTION = 0.02
 GRID_JITTER_FRACTION = 0.9
 # Bumped whenever the placement algorithm changes, so cached settled beds
 # built by an older builder are not reused.
-BUILDER_VERSION = 1
+BUILDER_VERSION = 2
 # Below this L_z/h the disturbed zone ahead of the blade may reach the one
 # behind it through the periodic boundary (the study uses 9.5 h and 6.5 h).
 MIN_LENGTH_OVER_H = 5.0
@@ -213,6 +213,7 @@ class RunSpec:
     checkpoint_every_passes: int = _param(1, "-", "checkpoint after every this many passes (0: never)")
     checkpoint_every_minutes: float = _param(10.0, "min", "and every this many wall-clock minutes (0: never)")
     frames_every: Optional[float] = _param(None, "s", "simulated time between frames (unset: no frames)")
+    snapshot_every_passes: int = _param(1, "-", "write snapshots every this many passes (0: only N = 0 and the last)")
 
 
 SECTIONS: dict[str, type] = {
@@ -701,6 +702,7 @@ def _field_errors(scene: Scene) -> list[str]:
     at_least("run.passes", r.passes, 0, "a non-negative integer")
     at_least("run.checkpoint_every_passes", r.checkpoint_every_passes, 0, "a non-negative integer (0: never)")
     at_least("run.checkpoint_every_minutes", r.checkpoint_every_minutes, 0.0, "a non-negative number (0: never)")
+    at_least("run.snapshot_every_passes", r.snapshot_every_passes, 0, "a non-negative integer (0: first and last only)")
     if r.frames_every is not None:
         positive("run.frames_every", r.frames_every, "a positive time in seconds, or unset")
     return errors
@@ -982,7 +984,13 @@ class BedGrid:
     sizes ``sx, sy, sz`` [m] (each >= the largest bed diameter plus a small gap).
     Cells start at ``y0`` (just above the wall top) and, streamwise, at ``z0``
     (clear of the blade), spanning ``span_z``; ``nx * sx == L_x`` and, without a
-    blade, ``nz * sz == L_z``."""
+    blade, ``nz * sz == L_z``.
+
+    Each cell holds either one large sphere or a ``small_block``-cubed block of
+    small spheres (``small_block = 2``: a 2x2x2 block in the cell's octants,
+    when the largest small diameter plus a gap fits in half a cell; otherwise
+    1, one small sphere per cell). ``n_large_cells + n_small_cells == n_cells``;
+    the last small cell may hold a partial block."""
     nx: int
     nz: int
     layers: int
@@ -993,10 +1001,22 @@ class BedGrid:
     z0: float
     span_z: float
     cell_min: float
+    small_block: int = 1
+    n_large_cells: int = 0
+    n_small_cells: int = 0
 
     @property
     def per_layer(self) -> int:
         return self.nx * self.nz
+
+    @property
+    def n_cells(self) -> int:
+        """Occupied cells (the top layer may be partly filled)."""
+        return self.n_large_cells + self.n_small_cells
+
+    @property
+    def small_per_cell(self) -> int:
+        return self.small_block ** 3
 
     @property
     def top(self) -> float:
@@ -1017,10 +1037,18 @@ def bed_grid(scene: Scene) -> BedGrid:
         z0, span_z = 0.0, scene.L_z
     nx = _fit_count(scene.L_x, cell_min)
     nz = _fit_count(span_z, cell_min) if span_z > 0 else 1
-    n_bed = scene.n_bed
-    layers = int(math.ceil(n_bed / (nx * nz))) if n_bed > 0 else 0
-    return BedGrid(nx, nz, layers, scene.L_x / nx, cell_min, span_z / nz,
-                   scene.wall_top + gap, z0, span_z, cell_min)
+    sx, sy, sz = scene.L_x / nx, cell_min, span_z / nz
+    # A 2x2x2 block of small spheres per cell when the largest small sphere,
+    # with a gap of the same relative size as the cells', fits in an octant.
+    d_small_max = (1.0 + scene.polydispersity_effective) * scene.bed.d_small
+    octant = 0.5 * min(sx, sy, sz)
+    block = 2 if d_small_max * (1.0 + GRID_GAP_FRACTION) <= octant * (1.0 + 1e-9) else 1
+    n_large_cells = scene.n_large
+    n_small_cells = -(-scene.n_small // block ** 3)
+    n_cells = n_large_cells + n_small_cells
+    layers = int(math.ceil(n_cells / (nx * nz))) if n_cells > 0 else 0
+    return BedGrid(nx, nz, layers, sx, sy, sz, scene.wall_top + gap, z0, span_z, cell_min,
+                   block, n_large_cells, n_small_cells)
 
 
 # --------------------------------------------------------------------------
@@ -1079,27 +1107,48 @@ def _bed(scene: Scene) -> ParticleArrays:
         return ParticleArrays(np.zeros((0, 3)), np.zeros(0), np.zeros(0, np.int32))
     order_rng, size_rng, jitter_rng = _rng(scene, 1), _rng(scene, 2), _rng(scene, 3)
 
-    # Nodes, layer by layer from the bottom; the top layer is only partly filled,
-    # on a random subset of its nodes so it has no systematic gap.
+    # Occupied cells, layer by layer from the bottom; the top layer is only partly
+    # filled, on a random subset of its nodes so it has no systematic gap.
+    n_cells = grid.n_cells
     per_layer = grid.per_layer
     node = np.arange(per_layer * (grid.layers - 1))
-    last = n_bed - node.size
+    last = n_cells - node.size
     node = np.concatenate([node, (grid.layers - 1) * per_layer
                            + np.sort(order_rng.choice(per_layer, size=last, replace=False))])
 
-    # Species in random order, stratified by layer: every layer gets its share of
-    # large particles (to rounding), so the initial grid itself is mixed
-    # (Y_CM ~ 0) rather than carrying the sampling noise of a plain shuffle.
-    is_large = np.zeros(n_bed, dtype=bool)
-    layer_end = np.minimum(np.arange(1, grid.layers + 1) * per_layer, n_bed)
-    large_through = np.array([_round_half_up(n_large * e / n_bed) for e in layer_end])
+    # Cell types (one large sphere, or a block of small ones) in random order,
+    # stratified by layer: every layer gets its share of large cells (to
+    # rounding), so the initial grid itself is mixed (Y_CM ~ 0) rather than
+    # carrying the sampling noise of a plain shuffle.
+    large_cell = np.zeros(n_cells, dtype=bool)
+    layer_end = np.minimum(np.arange(1, grid.layers + 1) * per_layer, n_cells)
+    large_through = np.array([_round_half_up(grid.n_large_cells * e / n_cells) for e in layer_end])
     start, large_before = 0, 0
     for end, large_upto in zip(layer_end, large_through):
         block = np.zeros(end - start, dtype=bool)
         block[:large_upto - large_before] = True
         order_rng.shuffle(block)
-        is_large[start:end] = block
+        large_cell[start:end] = block
         start, large_before = end, large_upto
+
+    # Particles per cell: 1 in a large cell, small_per_cell in a small one except
+    # the last small cell, which holds the remainder (a partial block on a random
+    # subset of its octants). Species counts stay exact.
+    per_cell = grid.small_per_cell
+    count = np.where(large_cell, 1, per_cell)
+    small_cells = np.flatnonzero(~large_cell)
+    if small_cells.size:
+        count[small_cells[-1]] = n_small - per_cell * (small_cells.size - 1)
+    cell_of = np.repeat(np.arange(n_cells), count)
+    is_large = large_cell[cell_of]
+    # Slot of each particle inside its cell: 0 for a large sphere, an octant
+    # index 0..per_cell-1 for a small one.
+    slot = np.zeros(n_bed, dtype=np.int64)
+    first = np.cumsum(count) - count
+    for c in np.flatnonzero(~large_cell):
+        k = count[c]
+        slot[first[c]:first[c] + k] = (np.arange(k) if k == per_cell
+                                       else np.sort(order_rng.choice(per_cell, size=k, replace=False)))
 
     p = scene.polydispersity_effective
     d_large = scene.bed.d_large * size_rng.uniform(1.0 - p, 1.0 + p, n_large)
@@ -1108,13 +1157,20 @@ def _bed(scene: Scene) -> ParticleArrays:
     diameter[is_large] = d_large
     diameter[~is_large] = d_small
 
-    ix = node % grid.nx
-    iz = (node // grid.nx) % grid.nz
-    iy = node // per_layer
+    cnode = node[cell_of]
+    ix = cnode % grid.nx
+    iz = (cnode // grid.nx) % grid.nz
+    iy = cnode // per_layer
     cell = np.array([grid.sx, grid.sy, grid.sz])
-    centre = np.stack([(ix + 0.5) * grid.sx, grid.y0 + (iy + 0.5) * grid.sy,
-                       grid.z0 + (iz + 0.5) * grid.sz], axis=1)
-    free = 0.5 * (cell[None, :] - diameter[:, None])  # per-axis room for the centre
+    b = grid.small_block
+    # Small spheres sit in sub-cells of size cell/b; the large one fills the cell.
+    sub = np.where(is_large[:, None], 1.0, 1.0 / b) * cell[None, :]
+    ox, oy, oz = slot % b, (slot // b) % b, slot // (b * b)
+    offset = np.stack([ox, oy, oz], axis=1)
+    offset = np.where(is_large[:, None], 0.0, offset)
+    corner = np.stack([ix * grid.sx, grid.y0 + iy * grid.sy, grid.z0 + iz * grid.sz], axis=1)
+    centre = corner + (offset + 0.5) * sub
+    free = 0.5 * (sub - diameter[:, None])  # per-axis room for the centre
     position = centre + GRID_JITTER_FRACTION * free * jitter_rng.uniform(-1.0, 1.0, (n_bed, 3))
     position[:, 2] = np.mod(position[:, 2], scene.L_z)  # cells past the blade may wrap
     kind = np.where(is_large, K.LARGE, K.SMALL).astype(np.int32)
@@ -1154,6 +1210,7 @@ def build_particles(scene: Scene) -> ParticleArrays:
         "wall_ax": lattice.ax, "wall_az": lattice.az,
         "blade_nx": layout.nx, "blade_ny": layout.ny, "blade_sx": layout.sx,
         "grid_shape": [grid.nx, grid.layers, grid.nz], "grid_cell": [grid.sx, grid.sy, grid.sz],
+        "grid_small_block": grid.small_block,
         "grid_top": grid.top, "settle_cache_key": settle_cache_key(scene),
     }
     return particles
