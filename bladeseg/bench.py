@@ -54,7 +54,7 @@ def worker(a):
         from . import scene as S
         engine = Engine(p, S.build_box(sc), prepare.contact_model(sc), dt=sc.dt, effects=eff,
                         density=sc.bed.density, blade_velocity=(0, 0, sc.blade.speed),
-                        gravity=(0, -9.8, 0), skin=sc.numerics.skin)
+                        gravity=(0, -9.8, 0), skin=sc.numerics.skin, kinematic_speed=sc.blade.speed)
     engine.step(20)  # compile and warm up
     rebuilds0 = engine.stats.rebuilds
     t0 = time.perf_counter()

@@ -118,7 +118,8 @@ class CellGrid:
     def __init__(self, n: int, box: Box, cutoff: float):
         self.ncx = int(math.floor(box.lx / cutoff))
         self.ncz = int(math.floor(box.lz / cutoff))
-        self.ncy = max(1, int(math.ceil(box.ly / cutoff)))
+        # floor, not ceil: a cell shorter than the cutoff would hide partners two cells away
+        self.ncy = max(1, int(math.floor(box.ly / cutoff)))
         for name, count, length in (("x", self.ncx, box.lx), ("z", self.ncz, box.lz)):
             if count < 2:
                 raise ValueError(
@@ -199,7 +200,17 @@ class Engine:
     blade_velocity : 3-vector    prescribed velocity of kind BLADE [m/s]
     gravity   : 3-vector         [m/s^2]
     skin      : float            Verlet skin [m]; default 0.15 x smallest free diameter
+    kinematic_skin : float       skin on the kinematic side of free-kinematic pairs [m]; a
+                                 fast blade would otherwise force a rebuild every few
+                                 steps. Default: max(skin, 100 steps of the fastest
+                                 prescribed motion, ``kinematic_speed`` or the blade's)
+    kinematic_speed : float      the prescribed speed the default kinematic skin is sized for
     neighbor_capacity : int      partners per row; grown automatically on overflow
+
+    Lists stay valid while every free particle has moved less than skin/2 and
+    every kinematic one less than kinematic_skin/2 since the last rebuild:
+    free pairs are listed within R_i + R_j + skin, free-kinematic pairs within
+    R_i + R_j + (skin + kinematic_skin)/2.
     """
 
     MAX_CAPACITY = 4096
@@ -207,6 +218,7 @@ class Engine:
     def __init__(self, particles: ParticleArrays, box: Box, contact: ContactModel | None = None,
                  dt: float | None = None, effects: Effects | None = None, density: float = 2500.0,
                  blade_velocity=(0.0, 0.0, 0.1), gravity=(0.0, -9.8, 0.0), skin: float | None = None,
+                 kinematic_skin: float | None = None, kinematic_speed: float | None = None,
                  neighbor_capacity: int | None = None, step: int = 0, state: dict | None = None):
         self.rt = runtime.ensure_init()
         self.contact = contact or ContactModel()
@@ -219,9 +231,18 @@ class Engine:
         self.dt = float(dt) if dt is not None else self.contact.shortest_contact_time / 50.0
         free = ~particles.is_kinematic
         self.skin = float(skin) if skin is not None else 0.15 * 2.0 * float(particles.radius[free].min())
-        self.cutoff = 2.0 * float(particles.radius[free].max()) + self.skin
-        # a kinematic particle larger than every free one (a frozen boulder) widens the reach
-        self.cutoff = max(self.cutoff, float(particles.radius.max() + particles.radius[free].max()) + self.skin)
+        speed = float(np.linalg.norm(self.blade_velocity)) if kinematic_speed is None else float(kinematic_speed)
+        if (p_blade := particles.kind == K.BLADE).any() or speed > 0:
+            default_kin = max(self.skin, 100.0 * speed * self.dt)
+        else:
+            default_kin = self.skin
+        self.kinematic_skin = float(kinematic_skin) if kinematic_skin is not None else default_kin
+        if not (np.isfinite(self.kinematic_skin) and self.kinematic_skin > 0):
+            raise ValueError(f"kinematic_skin must be a positive length, got {kinematic_skin!r}")
+        r_free = float(particles.radius[free].max())
+        r_kin = float(particles.radius[~free].max()) if (~free).any() else 0.0
+        self.cutoff = max(2.0 * r_free + self.skin,
+                          r_free + r_kin + 0.5 * (self.skin + self.kinematic_skin))
         self.n = len(particles)
         self.n_free = int(free.sum())
         self.step_count = int(step)
@@ -326,7 +347,7 @@ class Engine:
         kn.gather_permuted(s, g, self.rows)
         kn.scatter_permuted(s)
         while True:
-            kn.build_rows(s, g, self.rows, self.skin)
+            kn.build_rows(s, g, self.rows, self.skin, 0.5 * (self.skin + self.kinematic_skin))
             if int(self.rows.needed[None]) == 0:
                 kn.build_reverse(s, self.rows)
             needed = int(self.rows.needed[None])
@@ -374,9 +395,10 @@ class Engine:
         s, rows = self.state, self.rows
         g = self.gravity
         half_skin_sq = (0.5 * self.skin) ** 2
+        half_kin_skin_sq = (0.5 * self.kinematic_skin) ** 2
         dt = self.dt
         for _ in range(int(n)):
-            status = ki.step(s, self.rows, dt, (self.step_count + 1) * dt, g, half_skin_sq)
+            status = ki.step(s, self.rows, dt, (self.step_count + 1) * dt, g, half_skin_sq, half_kin_skin_sq)
             self.step_count += 1
             self.stats.steps += 1
             if status:

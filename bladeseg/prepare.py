@@ -50,7 +50,8 @@ def make_engine(scene: S.Scene, particles: ParticleArrays | None = None, state: 
     v_b = (0.0, 0.0, scene.blade.speed if blade_moving else 0.0)
     return Engine(particles, box, contact_model(scene), dt=scene.dt, effects=effects_of(scene),
                   density=scene.bed.density, blade_velocity=v_b,
-                  gravity=(0.0, -scene.gravity, 0.0), skin=scene.numerics.skin, state=state)
+                  gravity=(0.0, -scene.gravity, 0.0), skin=scene.numerics.skin,
+                  kinematic_speed=scene.blade.speed if scene.has_blade else 0.0, state=state)
 
 
 @dataclass

@@ -42,10 +42,11 @@ def wrap_periodic(p, lx, lz):
 
 
 @ti.func
-def advance(i, s: ti.template(), nl: ti.template(), dt, t_next, g, half_skin_sq):
+def advance(i, s: ti.template(), nl: ti.template(), dt, t_next, g, half_skin_sq, half_kin_skin_sq):
     """Symplectic Euler for free particle i, prescribed motion for kinematic ones,
     then the rebuild and validity checks of the new position."""
     p = s.position[i]
+    allowed = half_skin_sq
     if s.kind[i] < FIRST_KINEMATIC:
         dtr = ti.cast(dt, s.real)
         f_share, t_share = partner_share(i, s, nl)
@@ -62,10 +63,11 @@ def advance(i, s: ti.template(), nl: ti.template(), dt, t_next, g, half_skin_sq)
     else:
         if ti.static(s.kinematic):
             p = wrap_periodic(s.anchor[i] + s.prescribed_velocity[i] * t_next, s.box[None][0], s.box[None][2])
+        allowed = half_kin_skin_sq
     s.position[i] = p
     moved = minimum_image(p - nl.reference[i], s.box[None][0], s.box[None][2]).norm_sqr()
     valid = is_finite(moved) and (0.0 <= p[1] <= s.box[None][1])
-    if not (moved <= half_skin_sq):
+    if not (moved <= allowed):
         s.status[None] |= NEEDS_REBUILD
     if not valid:
         s.status[None] |= INVALID_STATE
@@ -74,7 +76,7 @@ def advance(i, s: ti.template(), nl: ti.template(), dt, t_next, g, half_skin_sq)
 
 @ti.kernel
 def step(s: ti.template(), nl: ti.template(), dt: ti.f64, t_next: ti.f64,
-         gravity: ti.types.vector(3, ti.f64), half_skin_sq: ti.f64) -> ti.i32:
+         gravity: ti.types.vector(3, ti.f64), half_skin_sq: ti.f64, half_kin_skin_sq: ti.f64) -> ti.i32:
     """One time step: pair forces, then integration. Returns the status word."""
     s.status[None] = 0
     s.bad_index[None] = s.n
@@ -82,7 +84,7 @@ def step(s: ti.template(), nl: ti.template(), dt: ti.f64, t_next: ti.f64,
         sum_pair_forces(i, s, nl, dt)
     g = ti.cast(gravity, s.real)
     for i in range(s.n):
-        advance(i, s, nl, dt, t_next, g, half_skin_sq)
+        advance(i, s, nl, dt, t_next, g, half_skin_sq, half_kin_skin_sq)
     return s.status[None]
 
 

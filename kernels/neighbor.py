@@ -96,10 +96,11 @@ def scatter_permuted(s: ti.template()):
 
 
 @ti.kernel
-def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f64):
+def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f64, kinematic_margin: ti.f64):
     """Half Verlet rows: free particle p lists the free partners q > p and all
     kinematic partners within R_p + R_q + skin; kinematic particles own no
-    row, so kinematic pairs (wall-wall, wall-blade, blade-blade) never form."""
+    row, so kinematic pairs (wall-wall, wall-blade, blade-blade) never form.
+    Free-kinematic pairs use ``kinematic_margin`` = (skin + kinematic skin)/2."""
     nl.needed[None] = 0
     for p in range(s.n):
         count = 0
@@ -117,7 +118,10 @@ def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f
                             for q in range(start, start + g.cell_count[c]):
                                 if q > p or s.kind[q] >= FIRST_KINEMATIC:
                                     d = minimum_image(xp - s.position[q], s.box[None][0], s.box[None][2])
-                                    reach = rp + ti.cast(s.radius[q], ti.f64) + skin
+                                    margin = skin
+                                    if s.kind[q] >= FIRST_KINEMATIC:
+                                        margin = kinematic_margin
+                                    reach = rp + ti.cast(s.radius[q], ti.f64) + margin
                                     if d.norm_sqr() < reach * reach:
                                         if count < nl.capacity:
                                             nl.index[p, count] = q
