@@ -443,7 +443,8 @@ class Engine:
         continues the run bit for bit (same backend, precision and threads)."""
         s, r = self.state, self.rows
         out = {"step": np.int64(self.step_count), "dt": np.float64(self.dt),
-               "blade_velocity": self.blade_velocity.copy(), "rows.capacity": np.int64(r.capacity)}
+               "blade_velocity": self.blade_velocity.copy(), "rows.capacity": np.int64(r.capacity),
+               "skin": np.float64(self.skin), "kinematic_skin": np.float64(self.kinematic_skin)}
         for src, _ in s.permuted:
             out["state." + self._field_name(src)] = src.to_numpy()
         names = ["count", "index", "reference"] + (["history"] if self.effects.friction else [])
@@ -475,6 +476,11 @@ class Engine:
         kn.build_reverse(s, r)
         self.step_count = int(d["step"])
         self.blade_velocity = np.asarray(d["blade_velocity"], dtype=np.float64)
+        saved_skins = (float(d.get("skin", np.nan)), float(d.get("kinematic_skin", np.nan)))
+        if saved_skins != (self.skin, self.kinematic_skin):
+            # rows listed for other skins are not valid for these: list afresh
+            # (the history carries over by tag)
+            self.rebuild()
 
     # ---------------------------------------------------------------- diagnostics
     def kinetic_energy(self) -> float:

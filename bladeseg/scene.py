@@ -1304,6 +1304,10 @@ def demo() -> Scene:
       flow (v_b/sqrt(g h) = 0.6 instead of 0.15): the bump and the per-pass
       mixing differ, and tau (in passes) is expected to shrink as 1/v_b.
     * Blade starts once the bed is at rest (start = "rest"), not at 3 s.
+    * Verlet skin 1.2 mm (study scenes 0.4 mm): with the longer step, particles
+      the fast blade throws cross a 0.4 mm skin in a few steps; the wider skin
+      halves the wall time per pass (measured: 1000 steps in 2.0 s at
+      0.4 mm, 1.0 s at 1.2 mm, 1.1 s at 1.6 mm). The skin changes no physics.
     Together about 230x fewer particle-steps per pass than ``h5.7-r2.5``.
     """
     return Scene(name="demo",
@@ -1311,7 +1315,7 @@ def demo() -> Scene:
                  domain=DomainSpec(width_over_dL=3.0, length_over_h=5.0),
                  blade=BladeSpec(height_ratio=2.5, speed=0.4),
                  contact=ContactSpec(contact_time=2e-3),
-                 numerics=NumericsSpec(tc_over_dt=25.0),
+                 numerics=NumericsSpec(tc_over_dt=25.0, skin=1.2e-3),
                  preparation=PreparationSpec(start="rest", max_settle_time=2.0),
                  run=RunSpec(passes=30, checkpoint_every_passes=5))
 
