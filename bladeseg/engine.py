@@ -91,9 +91,11 @@ class ParticleState:
         # box lengths as f64 data, not kernel constants: a Python float inlined
         # into a kernel takes the default (possibly f32) precision
         self.box = ti.Vector.field(3, ti.f64)
-        fb.place(self.status, self.bad_index, self.box)
+        self.inv_box = ti.Vector.field(3, ti.f64)
+        fb.place(self.status, self.bad_index, self.box, self.inv_box)
         self._tree = fb.finalize()
         self.box[None] = [self.lx, self.ly, self.lz]
+        self.inv_box[None] = [1.0 / self.lx, 1.0 / self.ly, 1.0 / self.lz]
 
     def destroy(self):
         self._tree.destroy()
@@ -138,10 +140,10 @@ class CellGrid:
         _place(fb, ncell, self.cell_count, self.cell_start, self.fill)
         self.cell_of, self.perm = ti.field(ti.i32), ti.field(ti.i32)
         _place(fb, int(n), self.cell_of, self.perm)
-        self.cell_size = ti.Vector.field(3, ti.f64)
-        fb.place(self.cell_size)
+        self.inv_cell_size = ti.Vector.field(3, ti.f64)
+        fb.place(self.inv_cell_size)
         self._tree = fb.finalize()
-        self.cell_size[None] = [self.cell_size_x, self.cell_size_y, self.cell_size_z]
+        self.inv_cell_size[None] = [self.ncx / box.lx, self.ncy / box.ly, self.ncz / box.lz]
 
     def destroy(self):
         self._tree.destroy()

@@ -41,14 +41,14 @@ def sum_pair_forces(i, s: ti.template(), nl: ti.template(), dt):
             wi = s.angular_velocity[i]
         for k in range(nl.count[i]):
             j = nl.index[i, k]
-            d64 = minimum_image(xi - s.position[j], s.box[None][0], s.box[None][2])
+            d64 = minimum_image(xi - s.position[j], s)
             dist64 = d64.norm()
             rj = s.radius[j]
             # overlap from f64 positions: in f32 the difference of two
             # coordinates would lose the 1e-7 m overlaps of stiff contacts
             overlap = ti.cast(ti.cast(ri, ti.f64) + ti.cast(rj, ti.f64) - dist64, s.real)
             if overlap > 0.0:
-                n = ti.cast(d64 / dist64, s.real)
+                n = ti.cast(d64 * (1.0 / dist64), s.real)
                 kj = s.kind[j]
                 m_eff = effective_mass(mi, s.mass[j], kj >= FIRST_KINEMATIC, s.kinematic_infinite)
                 k_n = s.kn_per_mass[ki, kj] * m_eff
@@ -122,7 +122,7 @@ def max_overlap(s: ti.template(), nl: ti.template()) -> ti.f64:
     for i in range(s.n):
         for k in range(nl.count[i]):
             j = nl.index[i, k]
-            d = minimum_image(s.position[i] - s.position[j], s.box[None][0], s.box[None][2])
+            d = minimum_image(s.position[i] - s.position[j], s)
             ov = ti.cast(s.radius[i], ti.f64) + ti.cast(s.radius[j], ti.f64) - d.norm()
             ti.atomic_max(worst, ov)
     return worst
@@ -134,7 +134,7 @@ def count_contacts(s: ti.template(), nl: ti.template()) -> ti.i32:
     for i in range(s.n):
         for k in range(nl.count[i]):
             j = nl.index[i, k]
-            d = minimum_image(s.position[i] - s.position[j], s.box[None][0], s.box[None][2])
+            d = minimum_image(s.position[i] - s.position[j], s)
             if ti.cast(s.radius[i], ti.f64) + ti.cast(s.radius[j], ti.f64) - d.norm() > 0.0:
                 total += 1
     return total

@@ -65,7 +65,7 @@ def advance(i, s: ti.template(), nl: ti.template(), dt, t_next, g, half_skin_sq,
             p = wrap_periodic(s.anchor[i] + s.prescribed_velocity[i] * t_next, s.box[None][0], s.box[None][2])
         allowed = half_kin_skin_sq
     s.position[i] = p
-    moved = minimum_image(p - nl.reference[i], s.box[None][0], s.box[None][2]).norm_sqr()
+    moved = minimum_image(p - nl.reference[i], s).norm_sqr()
     valid = is_finite(moved) and (0.0 <= p[1] <= s.box[None][1])
     if not (moved <= allowed):
         s.status[None] |= NEEDS_REBUILD

@@ -29,17 +29,22 @@ from bladeseg.kinds import FIRST_KINEMATIC
 
 
 @ti.func
-def minimum_image(d, lx, lz):
-    d[0] -= lx * ti.round(d[0] / lx)
-    d[2] -= lz * ti.round(d[2] / lz)
+def minimum_image(d, s: ti.template()):
+    """Nearest periodic image in x and z (multiplying by stored inverse
+    lengths: a division per coordinate would be the costliest step of a pair)."""
+    box = s.box[None]
+    inv = s.inv_box[None]
+    d[0] -= box[0] * ti.round(d[0] * inv[0])
+    d[2] -= box[2] * ti.round(d[2] * inv[2])
     return d
 
 
 @ti.func
 def cell_coords(p, g: ti.template()):
-    cx = ti.cast(ti.floor(p[0] / g.cell_size[None][0]), ti.i32) % g.ncx
-    cy = ti.min(ti.max(ti.cast(ti.floor(p[1] / g.cell_size[None][1]), ti.i32), 0), g.ncy - 1)
-    cz = ti.cast(ti.floor(p[2] / g.cell_size[None][2]), ti.i32) % g.ncz
+    inv = g.inv_cell_size[None]
+    cx = ti.cast(ti.floor(p[0] * inv[0]), ti.i32) % g.ncx
+    cy = ti.min(ti.max(ti.cast(ti.floor(p[1] * inv[1]), ti.i32), 0), g.ncy - 1)
+    cz = ti.cast(ti.floor(p[2] * inv[2]), ti.i32) % g.ncz
     return cx, cy, cz
 
 
@@ -117,7 +122,7 @@ def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f
                             start = g.cell_start[c]
                             for q in range(start, start + g.cell_count[c]):
                                 if q > p or s.kind[q] >= FIRST_KINEMATIC:
-                                    d = minimum_image(xp - s.position[q], s.box[None][0], s.box[None][2])
+                                    d = minimum_image(xp - s.position[q], s)
                                     margin = skin
                                     if s.kind[q] >= FIRST_KINEMATIC:
                                         margin = kinematic_margin
