@@ -19,6 +19,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 SCENES = {
     "paper": [],
     "small": ["domain.width_over_dL=3", "domain.length_over_h=4.75"],
@@ -100,6 +102,9 @@ def main(argv=None):
     ap.add_argument("--lammps", nargs="?", const="auto", default=None,
                     help="also run the LAMMPS peer (path to its bench script, or auto-detect)")
     ap.add_argument("--lammps-configs", default="serial,mpi2")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="alternating rounds; the table reports each configuration's median (shared "
+                         "machines scatter single runs by 10-30 %%)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
 
@@ -117,32 +122,59 @@ def main(argv=None):
     lammps_cfgs = a.lammps_configs.split(",") if lammps else []
     rows = []
     # alternate engines so that drifts of a shared machine hit both alike
-    for k in range(max(len(configs), len(lammps_cfgs))):
-        if k < len(configs):
-            prec, thr, off = configs[k]
-            extra = ["--precision", prec, "--threads", thr] + (["--effects-off", off] if off else [])
-            rec = _run_worker(common + extra)
-            rows.append(rec)
-            if not a.json:
-                print(_line(rec), flush=True)
-        if k < len(lammps_cfgs):
-            out = subprocess.run([sys.executable, str(lammps), "--scene", a.scene, "--configs", lammps_cfgs[k],
-                                  "--steps", str(a.steps), "--json"], capture_output=True, text=True)
-            if out.returncode != 0:
-                raise RuntimeError(f"LAMMPS bench failed:\n{out.stderr[-3000:]}")
-            for rec in json.loads(out.stdout[out.stdout.index("["):]):
+    for rnd in range(a.repeats):
+        for k in range(max(len(configs), len(lammps_cfgs))):
+            if k < len(configs):
+                prec, thr, off = configs[k]
+                extra = ["--precision", prec, "--threads", thr] + (["--effects-off", off] if off else [])
+                rec = _run_worker(common + extra)
+                rec["round"] = rnd
                 rows.append(rec)
                 if not a.json:
                     print(_line(rec), flush=True)
-    best_lmp = max((r["atom_steps_per_s"] for r in rows if r["engine"] != "bladeseg"), default=None)
-    for r in rows:
-        if best_lmp:
-            r["ratio_to_best_lammps"] = r["atom_steps_per_s"] / best_lmp
+            if k < len(lammps_cfgs):
+                out = subprocess.run([sys.executable, str(lammps), "--scene", a.scene, "--configs", lammps_cfgs[k],
+                                      "--steps", str(a.steps), "--json"], capture_output=True, text=True)
+                if out.returncode != 0:
+                    raise RuntimeError(f"LAMMPS bench failed:\n{out.stderr[-3000:]}")
+                for rec in json.loads(out.stdout[out.stdout.index("["):]):
+                    rec["round"] = rnd
+                    rows.append(rec)
+                    if not a.json:
+                        print(_line(rec), flush=True)
+    summary = summarize(rows)
     if a.json:
-        print(json.dumps(rows, indent=1))
+        print(json.dumps({"runs": rows, "summary": summary}, indent=1))
     else:
-        print(table(rows))
-    return rows
+        print(table(summary))
+    return summary
+
+
+def _config_key(r):
+    if r["engine"] == "bladeseg":
+        return ("bladeseg", r["arch"], r["precision"], r["threads"], r["effects"])
+    return ("LAMMPS", r["pair"], r["config"])
+
+
+def summarize(rows):
+    """Median throughput per configuration over the rounds, with min and max,
+    and the ratio of medians to the best LAMMPS configuration."""
+    groups = {}
+    for r in rows:
+        groups.setdefault(_config_key(r), []).append(r)
+    out = []
+    for key, rs in groups.items():
+        vals = sorted(x["atom_steps_per_s"] for x in rs)
+        rec = dict(rs[0])
+        rec.pop("round", None)
+        rec.update(atom_steps_per_s=float(np.median(vals)), min_atom_steps_per_s=vals[0],
+                   max_atom_steps_per_s=vals[-1], rounds=len(vals))
+        out.append(rec)
+    best = max((r["atom_steps_per_s"] for r in out if r["engine"] != "bladeseg"), default=None)
+    for r in out:
+        if best:
+            r["ratio_to_best_lammps"] = r["atom_steps_per_s"] / best
+    return out
 
 
 def _line(r):
@@ -155,7 +187,8 @@ def _line(r):
 
 
 def table(rows):
-    lines = ["| engine | configuration | particle-steps/s | ratio to best LAMMPS |", "|---|---|---|---|"]
+    lines = ["| engine | configuration | particle-steps/s (median) | range | ratio to best LAMMPS |",
+             "|---|---|---|---|---|"]
     for r in rows:
         if r["engine"] == "bladeseg":
             cfg = f"{r['arch']}, {r['precision']}, {r['threads']} thread(s)"
@@ -165,7 +198,8 @@ def table(rows):
         else:
             cfg, name = f"pair {r['pair']}, {r['config']}", "LAMMPS"
         ratio = f"{r['ratio_to_best_lammps']:.2f}" if "ratio_to_best_lammps" in r else "-"
-        lines.append(f"| {name} | {cfg} | {r['atom_steps_per_s'] / 1e6:.2f} M | {ratio} |")
+        spread = f"{r['min_atom_steps_per_s'] / 1e6:.2f}-{r['max_atom_steps_per_s'] / 1e6:.2f} M"
+        lines.append(f"| {name} | {cfg} | {r['atom_steps_per_s'] / 1e6:.2f} M | {spread} | {ratio} |")
     return "\n".join(lines)
 
 
