@@ -4,7 +4,14 @@ Top-level names are imported lazily (``import bladeseg`` does not start Taichi):
 ``bladeseg.run_scene``, ``bladeseg.Run``, ``bladeseg.Scene``, ``bladeseg.preset``,
 ``bladeseg.list_presets``, ``bladeseg.read_metrics``, ``bladeseg.refit``.
 """
+import os as _os
+
 __version__ = "0.1.0"
+
+# Taichi prints a version banner to stdout on import, which would corrupt the
+# JSON and CSV that bladeseg's commands print; set the variable to 1 to see it.
+_os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
+_os.environ.setdefault("TI_LOG_LEVEL", "warn")
 
 _LAZY = {
     "run_scene": "run", "Run": "run", "RunError": "run", "RunInterrupted": "run",

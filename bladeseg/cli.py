@@ -2,12 +2,18 @@
 
     bladeseg run (--preset NAME | SCENE.toml) [--passes N] [--set key=value ...] [--out DIR]
                  [--arch ARCH] [--precision f64|f32] [--threads N] [--no-cache] [--overwrite]
-    bladeseg resume RUN_DIR [--passes N] [--threads N]
+                 [--frames-every DT] [--frame-size WxH] [--no-frames] [--no-movie]
+    bladeseg resume RUN_DIR [--passes N] [--threads N] [--no-frames] [--no-movie]
     bladeseg presets [--rate PARTICLE_STEPS_PER_S]
     bladeseg fit RUN_DIR
     bladeseg validate [--json] [--case NAME ...]
     bladeseg bench engine ...
-    bladeseg render RUN_DIR ... | movie RUN_DIR ... | view ...
+    bladeseg render RUN_DIR [--pass N ...] [--mode side|perspective] [--color-by ...] [--size WxH]
+    bladeseg movie RUN_DIR [--fps 20] [--size WxH] [--gif] [--from auto|frames|snapshots]
+    bladeseg view (--preset NAME | SCENE.toml) [--size WxH] [--max-frames K] [--screenshot PNG]
+
+A run with frames (``--frames-every``; the ``demo`` preset has them on) ends
+with ``movie.mp4`` in its run directory; every run ends with ``ycm.png``.
 
 Bad input gives one line on stderr (``bladeseg: error: ...``) and exit code 2;
 an interrupted run (Ctrl-C) exits with 130 after writing its checkpoint.
@@ -62,6 +68,10 @@ def _load_scene(args):
             overrides.append(f"numerics.{key}={value}")
     if args.passes is not None:
         overrides.append(f"run.passes={args.passes}")
+    if getattr(args, "frames_every", None) is not None:
+        if not args.frames_every > 0:
+            raise CliError(f"--frames-every must be a positive time in seconds, got {args.frames_every:g}")
+        overrides.append(f"run.frames_every={args.frames_every!r}")
     return scene.with_overrides(overrides) if overrides else scene
 
 
@@ -79,10 +89,38 @@ def cmd_run(args) -> int:
     _start_runtime(scene.numerics)  # before anything builds Taichi fields
     progress = False if args.no_progress else None
     run = R.Run.create(scene, args.out, use_cache=not args.no_cache, overwrite=args.overwrite,
-                       progress=progress)
+                       progress=progress, frames=_frame_options(args))
+    run.make_movie = not args.no_movie
     run.run()
     print(f"run directory: {run.out_dir}")
     return 0
+
+
+def parse_size(text: str, what: str = "--size") -> tuple:
+    """``WIDTHxHEIGHT`` -> (width, height); ``WIDTH`` or ``WIDTHx`` -> (width, None)."""
+    parts = str(text).lower().replace("*", "x").split("x")
+    try:
+        if len(parts) == 1 or (len(parts) == 2 and parts[1] == ""):
+            width, height = int(parts[0]), None
+        elif len(parts) == 2:
+            width, height = int(parts[0]), int(parts[1])
+        else:
+            raise ValueError
+    except ValueError:
+        raise CliError(f"{what} wants WIDTHxHEIGHT in pixels (e.g. 1280x720), got {text!r}") from None
+    if width < 16 or (height is not None and height < 16):
+        raise CliError(f"{what} {text!r} is too small (at least 16x16 pixels)")
+    return width, height
+
+
+def _frame_options(args):
+    if getattr(args, "no_frames", False):
+        return False
+    size = getattr(args, "frame_size", None)
+    if not size:
+        return True
+    width, height = parse_size(size, "--frame-size")
+    return {"width": width, "height": height}
 
 
 def cmd_resume(args) -> int:
@@ -97,7 +135,8 @@ def cmd_resume(args) -> int:
         scene = scene.with_overrides({f"numerics.{k}": v for k, v in numerics.items()})
     _start_runtime(scene.numerics)
     run = R.Run.resume(args.run_dir, passes=args.passes, numerics=numerics or None,
-                       progress=False if args.no_progress else None)
+                       progress=False if args.no_progress else None, frames=_frame_options(args))
+    run.make_movie = not args.no_movie
     run.run()
     print(f"run directory: {run.out_dir}")
     return 0
@@ -162,33 +201,8 @@ def cmd_fit(args) -> int:
 
 
 def _plot_fit(rows, fit, path: Path):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-    N = np.array([r["pass"] for r in rows], dtype=float)
-    Y = np.array([r["segregation_index"] for r in rows], dtype=float)
-    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
-    ax.plot(N, Y, "o", color="C0", label="measured $Y_{CM}$")
-    if fit.get("fitted") and fit.get("tau") is not None and fit.get("y_max") is not None:
-        from .analysis import exponential_model
-        n = np.linspace(0, max(N.max(), 1.0), 300)
-        ax.plot(n, exponential_model(n, fit["y0"], fit["y_max"], fit["tau"]), "-", color="C1",
-                label=f"fit: $\\tau$ = {fit['tau']:.3g} $\\pm$ {fit['tau_err']:.2g}, "
-                      f"$Y_{{max}}$ = {fit['y_max']:.3g} $\\pm$ {fit['y_max_err']:.2g}"
-                if fit.get("tau_err") is not None and fit.get("y_max_err") is not None
-                else "fit")
-    ok = bool(fit.get("exponential_ok"))
-    ax.set_xlabel("passes N")
-    ax.set_ylabel("$Y_{CM}$")
-    ax.set_title(("exponential model describes the series" if ok
-                  else "exponential model does NOT describe the series well"), fontsize=10,
-                 color="black" if ok else "C3")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    from .run import plot_ycm
+    plot_ycm(rows, fit, path)
 
 
 # ---------------------------------------------------------------------------- validate / bench / render
@@ -205,7 +219,7 @@ def cmd_validate(args) -> int:
             hint = f"; did you mean {guess[0]!r}?" if guess else ""
             raise CliError(f"unknown validation case {unknown[0]!r}{hint} (cases: {', '.join(known)})")
     from . import runtime
-    runtime.ensure_init()
+    runtime.init(arch=args.arch, precision=args.precision, threads=args.threads)
     checks = V.run_all(names)
     if args.json:
         print(json.dumps([_clean(c.to_dict()) for c in checks], indent=2))
@@ -264,6 +278,14 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--threads", type=int, help="CPU threads (overrides numerics.threads)")
         p.add_argument("--no-progress", action="store_true", help="no live progress bar (log lines only)")
 
+    def frame_flags(p):
+        p.add_argument("--frame-size", metavar="WxH", help="frame size in pixels (default 1280 wide, "
+                       "the height fitted to the bed)")
+        p.add_argument("--no-frames", action="store_true", help="write no frames even if the scene "
+                       "sets run.frames_every")
+        p.add_argument("--no-movie", action="store_true", help="do not assemble movie.mp4 from the "
+                       "frames at the end")
+
     p = sub.add_parser("run", help="settle (cached), drive the blade, record every pass")
     p.add_argument("scene", nargs="?", help="scene TOML file")
     p.add_argument("--preset", help="preset scene name ('bladeseg presets' lists them)")
@@ -273,11 +295,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="run directory (default outputs/<scene name>)")
     p.add_argument("--no-cache", action="store_true", help="settle afresh, do not read or write the bed cache")
     p.add_argument("--overwrite", action="store_true", help="replace a run already in the run directory")
+    p.add_argument("--frames-every", type=float, metavar="DT",
+                   help="write a PNG frame into RUN_DIR/frames every DT simulated seconds "
+                        "(overrides run.frames_every)")
+    frame_flags(p)
     numerics(p)
 
     p = sub.add_parser("resume", help="continue a stopped or killed run from its checkpoint")
     p.add_argument("run_dir")
     p.add_argument("--passes", type=int, help="new total number of passes")
+    frame_flags(p)
     numerics(p)
 
     p = sub.add_parser("presets", help="list the preset scenes with their cost")
@@ -291,6 +318,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("validate", help="engine checks against analytic results")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--case", action="append", help="run only this case (repeatable)")
+    p.add_argument("--arch", choices=("cpu", "cuda", "vulkan", "metal", "gpu"), default="cpu")
+    p.add_argument("--precision", choices=("f64", "f32"), default="f64")
+    p.add_argument("--threads", type=int, default=None)
 
     p = sub.add_parser("bench", help="benchmarks: 'bladeseg bench engine --help'")
     p.add_argument("what", help="engine")

@@ -10,6 +10,8 @@ vectors are narrowed to f32.
 """
 from __future__ import annotations
 
+import contextlib
+import sys
 from dataclasses import dataclass
 
 import taichi as ti
@@ -58,11 +60,15 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
                 f"backend/precision/thread setting (start a new process to change it)")
         return _current
     kwargs = dict(arch=getattr(ti, arch), default_fp=want.real, default_ip=ti.i32,
-                  debug=debug, offline_cache=True,
-                  log_level=ti.WARN if quiet else ti.INFO)
+                  debug=debug, offline_cache=True)
+    if not quiet:  # quiet: the TI_LOG_LEVEL=warn that bladeseg sets on import
+        kwargs["log_level"] = ti.INFO
     if threads is not None and arch == "cpu":
         kwargs["cpu_max_num_threads"] = threads
-    ti.init(**kwargs)
+    # ti.init prints "[Taichi] Starting on arch=..." to stdout unconditionally;
+    # keep stdout clean for the JSON/CSV that bladeseg commands print
+    with contextlib.redirect_stdout(sys.stderr):
+        ti.init(**kwargs)
     actual = ti.lang.impl.current_cfg().arch
     if arch != "cpu" and actual == ti.cpu:
         import warnings

@@ -182,8 +182,16 @@ def gas(n_side=5, radius=2e-3, restitution=0.8, friction=0.4, seed=1, contact_ti
     return Engine(p, Box(L, ly, L), model, dt=contact_time / tc_over_dt, effects=eff)
 
 
-def momentum(steps=400, tolerance=1e-12):
-    """Total linear momentum of free, colliding, frictional, rotating spheres."""
+def _round_off():
+    """Relative round-off of the running precision (velocities and forces)."""
+    from . import runtime
+    return 1e-12 if runtime.ensure_init().precision == "f64" else 1e-5
+
+
+def momentum(steps=400, tolerance=None):
+    """Total linear momentum of free, colliding, frictional, rotating spheres:
+    conserved to round-off (1e-12 relative in f64, 1e-5 in f32)."""
+    tolerance = _round_off() if tolerance is None else tolerance
     e = gas()
     m = e.density * 4 / 3 * np.pi * e.particles().radius ** 3
     p0 = (m[:, None] * e.velocities()).sum(0)
@@ -298,7 +306,8 @@ def periodic_history(steps=400):
     inside, _ = run(-0.02)
     scale = np.abs(inside).max()
     diff = float(np.abs(crossing - inside).max() / scale)
-    return [Check("periodic crossing", "history difference / |history|", 0.0, diff, 1e-6, absolute=True),
+    tol = 1e-6 if _round_off() < 1e-9 else 1e-4
+    return [Check("periodic crossing", "history difference / |history|", 0.0, diff, tol, absolute=True),
             Check("periodic crossing", "history present throughout", 1.0,
                   float(np.all(np.linalg.norm(crossing, axis=1)[5:] > 0)), 0.0),
             Check("periodic crossing", "neighbour rebuilds during contact (> 1)", 1.0, float(rebuilds > 1), 0.0)]

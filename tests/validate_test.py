@@ -27,3 +27,18 @@ def test_check_can_fail():
     assert not V.Check("x", "q", 1.0, 1.1, 0.05).passed
     assert not V.Check("x", "q", 0.9, 0.5, 0.0, at_least=True).passed
     assert not V.Check("x", "q", 1.0, float("nan"), 1.0).passed
+
+
+def test_single_precision_passes_the_same_checks():
+    """f32 mode (f64 positions, f32 velocities/forces/history) in its own process."""
+    import json
+    import subprocess
+    import sys
+    cases = ["impact-unequal", "impact-wall", "slide-to-roll", "momentum", "blade-kinematics", "periodic-history"]
+    cmd = [sys.executable, "-m", "bladeseg.cli", "validate", "--precision", "f32", "--json", "--threads", "1"]
+    for c in cases:
+        cmd += ["--case", c]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    checks = json.loads(out.stdout[out.stdout.index("["):])
+    assert len(checks) >= 2 * len(cases) and all(c["passed"] for c in checks)
