@@ -12,7 +12,7 @@ bit 1 flags an invalid state (NaN/inf, or a particle outside 0 <= y <= ly);
 """
 import taichi as ti
 
-from bladeseg.kinds import FIRST_KINEMATIC
+from bladeseg.kinds import FIRST_KINEMATIC, WALL
 
 from .forces import partner_share, sum_pair_forces
 from .neighbor import minimum_image
@@ -45,33 +45,35 @@ def wrap_periodic(p, lx, lz):
 def advance(i, s: ti.template(), nl: ti.template(), dt, t_next, g, half_skin_sq, half_kin_skin_sq):
     """Symplectic Euler for free particle i, prescribed motion for kinematic ones,
     then the rebuild and validity checks of the new position."""
-    p = s.position[i]
-    allowed = half_skin_sq
-    if s.kind[i] < FIRST_KINEMATIC:
-        dtr = ti.cast(dt, s.real)
-        f_share, t_share = partner_share(i, s, nl)
-        force = s.force[i] + f_share
-        v = s.velocity[i]
-        if ti.static(s.gravity):
-            v += (force * s.inv_mass[i] + g) * dtr
+    # wall spheres are frozen: nothing moves, nothing to check
+    if s.kind[i] != WALL:
+        p = s.position[i]
+        allowed = half_skin_sq
+        if s.kind[i] < FIRST_KINEMATIC:
+            dtr = ti.cast(dt, s.real)
+            f_share, t_share = partner_share(i, s, nl)
+            force = s.force[i] + f_share
+            v = s.velocity[i]
+            if ti.static(s.gravity):
+                v += (force * s.inv_mass[i] + g) * dtr
+            else:
+                v += force * s.inv_mass[i] * dtr
+            s.velocity[i] = v
+            p = wrap_periodic(p + ti.cast(v, ti.f64) * dt, s.box[None][0], s.box[None][2])
+            if ti.static(s.rotation):
+                s.angular_velocity[i] += (s.torque[i] + t_share) * s.inv_inertia[i] * dtr
         else:
-            v += force * s.inv_mass[i] * dtr
-        s.velocity[i] = v
-        p = wrap_periodic(p + ti.cast(v, ti.f64) * dt, s.box[None][0], s.box[None][2])
-        if ti.static(s.rotation):
-            s.angular_velocity[i] += (s.torque[i] + t_share) * s.inv_inertia[i] * dtr
-    else:
-        if ti.static(s.kinematic):
-            p = wrap_periodic(s.anchor[i] + s.prescribed_velocity[i] * t_next, s.box[None][0], s.box[None][2])
-        allowed = half_kin_skin_sq
-    s.position[i] = p
-    moved = minimum_image(p - nl.reference[i], s).norm_sqr()
-    valid = is_finite(moved) and (0.0 <= p[1] <= s.box[None][1])
-    if not (moved <= allowed):
-        s.status[None] |= NEEDS_REBUILD
-    if not valid:
-        s.status[None] |= INVALID_STATE
-        ti.atomic_min(s.bad_index[None], i)
+            if ti.static(s.kinematic):
+                p = wrap_periodic(s.anchor[i] + s.prescribed_velocity[i] * t_next, s.box[None][0], s.box[None][2])
+            allowed = half_kin_skin_sq
+        s.position[i] = p
+        moved = minimum_image(p - nl.reference[i], s).norm_sqr()
+        valid = is_finite(moved) and (0.0 <= p[1] <= s.box[None][1])
+        if not (moved <= allowed):
+            s.status[None] |= NEEDS_REBUILD
+        if not valid:
+            s.status[None] |= INVALID_STATE
+            ti.atomic_min(s.bad_index[None], i)
 
 
 @ti.kernel
