@@ -204,8 +204,9 @@ class Engine:
     skin      : float            Verlet skin [m]; default 0.15 x smallest free diameter
     kinematic_skin : float       skin on the kinematic side of free-kinematic pairs [m]; a
                                  fast blade would otherwise force a rebuild every few
-                                 steps. Default: max(skin, 100 steps of the fastest
-                                 prescribed motion, ``kinematic_speed`` or the blade's)
+                                 steps. Default: 100 steps of the fastest prescribed
+                                 motion (``kinematic_speed`` or the blade's), at least
+                                 ``skin``, at most what keeps the cells as they are
     kinematic_speed : float      the prescribed speed the default kinematic skin is sized for
     neighbor_capacity : int      partners per row; grown automatically on overflow
 
@@ -234,15 +235,15 @@ class Engine:
         free = ~particles.is_kinematic
         self.skin = float(skin) if skin is not None else 0.15 * 2.0 * float(particles.radius[free].min())
         speed = float(np.linalg.norm(self.blade_velocity)) if kinematic_speed is None else float(kinematic_speed)
-        if (p_blade := particles.kind == K.BLADE).any() or speed > 0:
-            default_kin = max(self.skin, 100.0 * speed * self.dt)
-        else:
-            default_kin = self.skin
+        r_free = float(particles.radius[free].max())
+        r_kin = float(particles.radius[~free].max()) if (~free).any() else 0.0
+        # 100 steps of travel, but never so much that free-kinematic pairs would
+        # reach further than free-free ones (the cells would grow)
+        widest = self.skin + 2.0 * max(0.0, r_free - r_kin)
+        default_kin = min(max(self.skin, 100.0 * speed * self.dt), max(self.skin, widest))
         self.kinematic_skin = float(kinematic_skin) if kinematic_skin is not None else default_kin
         if not (np.isfinite(self.kinematic_skin) and self.kinematic_skin > 0):
             raise ValueError(f"kinematic_skin must be a positive length, got {kinematic_skin!r}")
-        r_free = float(particles.radius[free].max())
-        r_kin = float(particles.radius[~free].max()) if (~free).any() else 0.0
         self.cutoff = max(2.0 * r_free + self.skin,
                           r_free + r_kin + 0.5 * (self.skin + self.kinematic_skin))
         self.n = len(particles)
