@@ -115,26 +115,30 @@ def compute_forces(s: ti.template(), nl: ti.template(), dt: ti.f64):
                 s.torque[j] += t
 
 
+@ti.func
+def row_overlap(i, k, s: ti.template(), nl: ti.template()):
+    """Overlap [m, f64] of the pair in slot k of row i (negative: apart)."""
+    j = nl.index[i, k]
+    d = minimum_image(s.position[i] - s.position[j], s)
+    return ti.cast(s.radius[i], ti.f64) + ti.cast(s.radius[j], ti.f64) - d.norm()
+
+
 @ti.kernel
 def max_overlap(s: ti.template(), nl: ti.template()) -> ti.f64:
-    """Largest overlap over all contacts, in metres (f64)."""
-    worst = 0.0
+    """Largest overlap over all contacts [m]."""
+    worst = ti.cast(0.0, ti.f64)
     for i in range(s.n):
         for k in range(nl.count[i]):
-            j = nl.index[i, k]
-            d = minimum_image(s.position[i] - s.position[j], s)
-            ov = ti.cast(s.radius[i], ti.f64) + ti.cast(s.radius[j], ti.f64) - d.norm()
-            ti.atomic_max(worst, ov)
+            ti.atomic_max(worst, row_overlap(i, k, s, nl))
     return worst
 
 
 @ti.kernel
 def count_contacts(s: ti.template(), nl: ti.template()) -> ti.i32:
+    """Number of touching pairs (each pair once)."""
     total = 0
     for i in range(s.n):
         for k in range(nl.count[i]):
-            j = nl.index[i, k]
-            d = minimum_image(s.position[i] - s.position[j], s)
-            if ti.cast(s.radius[i], ti.f64) + ti.cast(s.radius[j], ti.f64) - d.norm() > 0.0:
+            if row_overlap(i, k, s, nl) > 0.0:
                 total += 1
     return total
