@@ -2,7 +2,9 @@
 
 Top-level names are imported lazily (``import bladeseg`` does not start Taichi):
 ``bladeseg.run_scene``, ``bladeseg.Run``, ``bladeseg.Scene``, ``bladeseg.preset``,
-``bladeseg.list_presets``, ``bladeseg.read_metrics``, ``bladeseg.refit``.
+``bladeseg.list_presets``, ``bladeseg.read_metrics``, ``bladeseg.refit``; for
+frames and notebooks ``bladeseg.FrameWriter``, ``bladeseg.current_frame``,
+``bladeseg.NotebookWatcher``, ``bladeseg.show`` (see :mod:`bladeseg.frames`).
 """
 import os as _os
 
@@ -17,6 +19,8 @@ _LAZY = {
     "run_scene": "run", "Run": "run", "RunError": "run", "RunInterrupted": "run",
     "read_metrics": "run", "read_profiles": "run", "refit": "run",
     "Scene": "scene", "preset": "scene", "list_presets": "scene",
+    "FrameWriter": "frames", "current_frame": "frames", "NotebookWatcher": "frames",
+    "write_run_movie": "frames", "show": "render", "FrameRenderer": "render",
 }
 
 __all__ = ["__version__", *_LAZY]

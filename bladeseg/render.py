@@ -81,6 +81,8 @@ SPECIES_RGB = {
     K.BLADE: (0.86, 0.08, 0.08),
 }
 BACKGROUND_RGB = (1.0, 1.0, 1.0)
+#: Default top of the frame: this many times the top of the highest bed sphere.
+BED_HEADROOM = 1.3
 #: Share of ambient light: a sphere's centre shows its exact colour and its
 #: rim darkens to this fraction of it (the rest comes from a light at the eye).
 AMBIENT = 0.5
@@ -186,8 +188,10 @@ class Layout:
 
 
 def _bands(width, height):
-    """Font size and the strips reserved for overlays, scaled with the frame."""
-    font_px = max(9, int(round(0.032 * height)))
+    """Font size and the strips reserved for overlays, scaled with the frame
+    (with its height, or its width for wide strips such as a side view sized
+    by :func:`side_view_height`, never above 6 % of the height)."""
+    font_px = max(9, int(round(min(max(0.032 * height, 0.018 * width), 0.06 * height))))
     pad = max(2, int(round(0.4 * font_px)))
     top = font_px + 3 * pad                  # one line of text
     marker = max(5, int(round(0.7 * font_px)))  # blade tick above / below the bed
@@ -196,6 +200,51 @@ def _bands(width, height):
     area = (side, top + marker, width - side, height - bottom - marker)
     return dict(font_px=font_px, pad=pad, top=top, marker=marker, bottom=bottom,
                 side=side, area=area)
+
+
+def fit_y_range(position, radius, kind, box, headroom=None) -> tuple:
+    """The y range a frame shows by default: from min(0, the lowest sphere
+    bottom) to ``headroom`` (default :data:`BED_HEADROOM`) times the top of
+    the highest bed (non-kinematic) sphere, at least two largest bed
+    diameters above that top (room for the bump the blade raises), and at least the top of the kinematic ones (the whole box height would make a shallow bed a thin
+    strip). Fix it for a movie (frames share one range; :mod:`bladeseg.frames`
+    takes it from the settled bed)."""
+    headroom = BED_HEADROOM if headroom is None else float(headroom)
+    box = _as_box(box)
+    position = np.asarray(position, dtype=np.float64).reshape(-1, 3)
+    radius = np.asarray(radius, dtype=np.float64).reshape(-1)
+    kind = np.asarray(kind).reshape(-1)
+    if not len(position):
+        return (0.0, box.ly)
+    top = position[:, 1] + radius
+    bed = kind < K.FIRST_KINEMATIC
+    bed_top = float(top[bed].max() if bed.any() else top.max())
+    largest = 2.0 * float(radius[bed].max() if bed.any() else radius.max())
+    high = max(headroom * bed_top, bed_top + 2.0 * largest)
+    high = max(high, float(top.max()) if not bed.any() else float(top[~bed].max(initial=0.0)))
+    low = min(0.0, float((position[:, 1] - radius).min()))
+    high = min(high, max(box.ly, float(top.max())))
+    return (low, high) if high > low else (low, box.ly)
+
+
+def side_view_height(width, box, y_range, *, even=True) -> int:
+    """Frame height [px] at which a side view ``width`` px wide shows the bed
+    (z over [0, L_z], y over ``y_range``) across its full width with the
+    overlay bands above and below and no empty strips."""
+    box = _as_box(box)
+    y_span = float(y_range[1]) - float(y_range[0])
+    height = max(16, int(width) * 9 // 16)
+    for _ in range(6):
+        bands = _bands(width, height)
+        left, _, right, _ = bands["area"]
+        needed = bands["top"] + bands["bottom"] + 2 * bands["marker"] + (right - left) * y_span / box.lz
+        new = max(16, int(math.ceil(needed)) + 1)
+        if even:
+            new += new % 2
+        if new == height:
+            break
+        height = new
+    return height
 
 
 def _side_camera(width, height, box: Box, y_range, bands):
@@ -746,7 +795,9 @@ class FrameRenderer:
     backend: ``"auto"`` (GGUI, else numpy with a message), ``"ggui"`` (raise
         when unavailable) or ``"numpy"``.
     color_range, colormap: for speed/displacement maps (see :func:`particle_colours`).
-    y_range: (low, high) of y shown; default from min(0, lowest sphere bottom) to L_y.
+    y_range: (low, high) of y shown; default (per frame) :func:`fit_y_range`:
+        from min(0, lowest sphere bottom) to 1.3 x the top of the highest
+        bed sphere, so a shallow bed fills the frame's width.
     scale_bar: its length in metres (default 10 mm); None for none.
     legend, blade_marker: draw the colour legend / blade position marker.
     periodic_images: side view: also draw spheres' images across z = 0, L_z.
@@ -832,7 +883,7 @@ class FrameRenderer:
         wrapped[:, 0] %= box.lx
         wrapped[:, 2] %= box.lz
 
-        y_range = self.y_range or (min(0.0, float((wrapped[:, 1] - radius).min())) if n else 0.0, box.ly)
+        y_range = self.y_range or fit_y_range(wrapped, radius, kind, box)
         if not y_range[1] > y_range[0]:
             raise ValueError(f"empty y range {y_range}")
         bands = _bands(self.width, self.height)

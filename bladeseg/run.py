@@ -8,7 +8,10 @@ two steps, so callbacks can be attached in between::
     run.run()                                  # drive the blade, record every pass
     run.metrics                                # list of dicts, one per record (N = 0 first)
 
-or in one call, :func:`run_scene` (``bladeseg run`` on the command line);
+or in one call, :func:`run_scene` (``bladeseg run`` on the command line).
+In a notebook, ``run.show_frame()`` shows the current state inline and
+``run.pass_callbacks.append(bladeseg.frames.NotebookWatcher())`` keeps a frame
+and the latest Y_CM up to date while :meth:`Run.run` advances;
 :meth:`Run.resume` continues a run that was stopped (Ctrl-C) or killed
 (SIGKILL included) from its last checkpoint.
 
@@ -67,6 +70,18 @@ Run directory
     ``kind`` and ``velocity``.
     Snapshots are written every ``run.snapshot_every_passes`` passes (0: only
     at N = 0 and at the last pass).
+``ycm.png``
+    Y_CM(N) with the exponential fit, written at the end of every
+    :meth:`Run.run` (and when it is interrupted); ``bladeseg fit`` redraws it.
+``frames/frame_NNNNNN.png``, ``frames/index.csv``
+    with ``run.frames_every`` set: side-view frames at the blade start and
+    every ``frames_every`` simulated seconds, numbered from 0, and one index
+    line per frame (frame, step, time, pass, blade_z, Y_CM); see
+    :mod:`bladeseg.frames` (its docstring gives the measured cost).
+``movie.mp4``
+    assembled from the frames at the end of a run that has them (unless
+    ``Run.make_movie`` is False, ``bladeseg run --no-movie``); ``bladeseg
+    movie`` makes one from the frames or the snapshots.
 ``run.log``
     plain text log (appended to by every resume).
 ``checkpoint.npz``
@@ -86,8 +101,8 @@ each is written to a temporary file, flushed to disk and renamed over the old
 one. Taking a checkpoint only reads the engine, so it does not change the
 trajectory. :meth:`Run.resume` rolls back whatever was recorded after the
 checkpoint (metrics.csv is truncated to its length at the checkpoint,
-profiles and snapshots of later passes are dropped), so no pass is lost or
-repeated; on the same backend, precision and thread count the continued run
+profiles, snapshots of later passes and frames of later steps are dropped), so
+no pass or frame is lost or repeated; on the same backend, precision and thread count the continued run
 is bit-for-bit the uninterrupted one. Ctrl-C (SIGINT) is caught between
 chunks of steps: the run checkpoints and raises :class:`RunInterrupted`
 (a second Ctrl-C aborts at once, keeping the previous checkpoint).
@@ -121,7 +136,7 @@ from . import scene as S
 __all__ = [
     "Run", "RunError", "RunInterrupted", "run_scene", "default_out_dir", "read_metrics",
     "read_profiles", "refit", "read_dump", "METRIC_COLUMNS", "TIMING_COLUMNS",
-    "write_snapshot", "CONCENTRATION_BIN", "CHECKPOINT_FORMAT",
+    "write_snapshot", "CONCENTRATION_BIN", "CHECKPOINT_FORMAT", "plot_ycm",
 ]
 
 CHECKPOINT_FORMAT = 1
@@ -169,6 +184,8 @@ _COLUMN_TYPES = {c[0]: c[1] for c in METRIC_COLUMNS}
 TIMING_COLUMNS = ("wall_seconds", "particle_steps_per_second")
 
 _RUN_FILES = ("scene.toml", "metrics.csv", "profiles.npz", "fit.json", "checkpoint.npz", "run.log", "ycm.png")
+_RUN_OUTPUTS = ("movie.mp4", "movie.gif")
+"""Also replaced by ``overwrite`` (with the frames), but not a sign that a run is there."""
 
 
 class RunError(ValueError):
@@ -333,6 +350,40 @@ def _clean_json(value):
     if isinstance(value, np.generic):
         return value.item()
     return value
+
+
+# ---------------------------------------------------------------------------- Y_CM plot
+
+def plot_ycm(rows: Sequence[dict], fit: dict, path: Union[str, Path]) -> Path:
+    """Y_CM(N) of ``rows`` (records) with the fitted exponential (``fit`` as in
+    fit.json) as a PNG at ``path`` (matplotlib, Agg)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    N = np.array([r["pass"] for r in rows], dtype=float)
+    Y = np.array([r["segregation_index"] for r in rows], dtype=float)
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
+    ax.plot(N, Y, "o", color="C0", label="measured $Y_{CM}$")
+    if fit.get("fitted") and fit.get("tau") is not None and fit.get("y_max") is not None:
+        n = np.linspace(0, max(N.max(), 1.0), 300)
+        ax.plot(n, A.exponential_model(n, fit["y0"], fit["y_max"], fit["tau"]), "-", color="C1",
+                label=f"fit: $\\tau$ = {fit['tau']:.3g} $\\pm$ {fit['tau_err']:.2g}, "
+                      f"$Y_{{max}}$ = {fit['y_max']:.3g} $\\pm$ {fit['y_max_err']:.2g}"
+                if fit.get("tau_err") is not None and fit.get("y_max_err") is not None
+                else "fit")
+    ok = bool(fit.get("exponential_ok"))
+    ax.set_xlabel("passes N")
+    ax.set_ylabel("$Y_{CM}$")
+    ax.set_title(("exponential model describes the series" if ok
+                  else "exponential model does NOT describe the series well"), fontsize=10,
+                 color="black" if ok else "C3")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
 
 
 # ---------------------------------------------------------------------------- snapshots
@@ -536,7 +587,10 @@ class Run:
     ``metrics`` (list of dicts, one per record, N = 0 first); ``last_fit``;
     ``frame_callbacks`` (callables ``f(engine)``, called at the blade start and
     every ``run.frames_every`` simulated seconds after it; ``frames_every``
-    unset: never); ``pass_callbacks`` (callables ``f(run, row)``, after each
+    unset: never); ``frame_writer`` (the :class:`bladeseg.frames.FrameWriter`
+    writing ``frames/`` when ``frames_every`` is set, else None);
+    ``make_movie`` (assemble ``movie.mp4`` from the frames at the end, default
+    True), ``movie_fps``; ``pass_callbacks`` (callables ``f(run, row)``, after each
     pass is recorded); ``settle`` (the settling report as a dict, with the
     measured depth and packing fraction).
     """
@@ -569,6 +623,9 @@ class Run:
         self.n_particles = int(engine.n)
         self._chunk = 16
         self._target: Optional[int] = None
+        self.frame_writer = None
+        self.make_movie = True
+        self.movie_fps = 20
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
@@ -600,10 +657,56 @@ class Run:
         return {k: np.array(v) for k, v in self._profile_arrays().items()}
 
     def close(self):
-        """Free the engine's Taichi fields."""
+        """Free the engine's Taichi fields (and the frame writer's renderer)."""
+        if self.frame_writer is not None:
+            self.frame_writer.close()
         if self.engine is not None:
             self.engine.close()
             self.engine = None
+
+    def enable_frames(self, **options):
+        """Write frames into ``frames/`` at the frame schedule (``frames_every``):
+        attaches a :class:`bladeseg.frames.FrameWriter` (``options``: its
+        width, height, mode, color_by, backend) to ``frame_callbacks``. Done by
+        :meth:`create` and :meth:`resume` when the scene sets ``frames_every``."""
+        from .frames import FrameWriter
+        if self.frame_writer is not None:
+            self.frame_callbacks.remove(self.frame_writer)
+            self.frame_writer.close()
+        self.frame_writer = FrameWriter(self, **options)
+        self.frame_callbacks.insert(0, self.frame_writer)
+        return self.frame_writer
+
+    def current_frame(self, **options):
+        """The current state as a frame ((H, W, 3) uint8); see :func:`bladeseg.frames.current_frame`."""
+        from .frames import current_frame
+        return current_frame(self, **options)
+
+    def show_frame(self, **options):
+        """Show the current frame inline (Jupyter); returns PNG bytes outside IPython."""
+        from .render import show
+        return show(self.current_frame(**options))
+
+    def finish_outputs(self, movie: Optional[bool] = None):
+        """Write ycm.png and, when the run has frames, movie.mp4 (``movie`` None:
+        ``make_movie``); done at the end of :meth:`run`."""
+        rows = self.metrics
+        try:
+            plot_ycm(rows, self.last_fit or refit(self.out_dir), self.out_dir / "ycm.png")
+        except Exception as err:  # a plot must not lose a finished run
+            self.log(f"could not write ycm.png: {type(err).__name__}: {err}")
+        movie = self.make_movie if movie is None else movie
+        if movie and self.frame_writer is not None:
+            from .frames import run_frame_paths, write_run_movie
+            if run_frame_paths(self.out_dir):
+                t0 = time.perf_counter()
+                result = write_run_movie(self.out_dir, fps=self.movie_fps, source="frames")
+                self.log(f"movie: {result['paths'][0].name} from {result['frames']} frames at "
+                         f"{self.movie_fps} fps ({time.perf_counter() - t0:.1f} s)")
+        if self.frame_writer is not None and self.frame_writer.timing.frames:
+            t = self.frame_writer.timing
+            self.log(f"frames: {t.frames} written in this process, {t.seconds_per_frame * 1e3:.0f} ms each "
+                     f"({self.frame_writer.renderer.backend if self.frame_writer.renderer else '-'} backend)")
 
     def set_frames_every(self, seconds: Optional[float]):
         """Call the frame callbacks every ``seconds`` of simulated time from now
@@ -621,14 +724,17 @@ class Run:
     @classmethod
     def create(cls, scene: Union[S.Scene, str], out_dir: Union[str, Path, None] = None,
                passes: Optional[int] = None, *, overrides: Iterable[str] = (), use_cache: bool = True,
-               overwrite: bool = False, progress: Optional[bool] = None, console: bool = True) -> "Run":
+               overwrite: bool = False, progress: Optional[bool] = None, console: bool = True,
+               frames: Union[bool, dict] = True) -> "Run":
         """Prepare a run in ``out_dir`` (default ``outputs/<scene name>``): write
         the resolved scene.toml, get the settled bed (cached), report its depth
         and packing fraction, record N = 0 and checkpoint. ``passes`` overrides
         ``scene.run.passes``. Refuses a directory that already holds a run
         unless ``overwrite`` (then the run's files are replaced; other files stay).
         ``progress``: rich progress bar (None: only on a terminal); ``console``:
-        print log lines (they always go to run.log)."""
+        print log lines (they always go to run.log). ``frames``: write frames
+        when the scene sets ``run.frames_every`` (a dict: FrameWriter options;
+        False: none, the frame callbacks still run)."""
         if isinstance(scene, str):
             scene = S.preset(scene)
         overrides = list(overrides)
@@ -645,6 +751,12 @@ class Run:
         out.mkdir(parents=True, exist_ok=True)
         for name in existing:
             (out / name).unlink()
+        if overwrite:
+            from .frames import clear_frames
+            clear_frames(out)
+            for name in _RUN_OUTPUTS:
+                if (out / name).exists():
+                    (out / name).unlink()
         snap = out / "snapshots"
         if snap.is_dir():
             for f in snap.glob("pass_*"):
@@ -684,6 +796,8 @@ class Run:
                       profiles=_empty_profiles(), settle=settle,
                       next_frame_step=engine.step_count if scene.run.frames_every else None,
                       pass_wall=0.0, pass_steps_timed=0, display=display)
+            if frames and scene.run.frames_every:
+                run.enable_frames(**(frames if isinstance(frames, dict) else {}))
             run._report_bed()
             with open(out / "metrics.csv", "w", newline="", encoding="utf-8") as f:
                 csv.writer(f).writerow(COLUMN_NAMES)
@@ -697,11 +811,13 @@ class Run:
     @classmethod
     def resume(cls, out_dir: Union[str, Path], passes: Optional[int] = None, *,
                progress: Optional[bool] = None, console: bool = True,
-               numerics: Optional[dict] = None) -> "Run":
+               numerics: Optional[dict] = None, frames: Union[bool, dict] = True) -> "Run":
         """Continue the run in ``out_dir`` from its checkpoint: records written
         after it are rolled back. ``passes`` changes the target number of passes
         (written to scene.toml). ``numerics`` (e.g. ``{"threads": 4}``) may change
         arch/threads/precision (the continuation is then no longer bit-exact).
+        ``frames``: as in :meth:`create`; frames written after the checkpoint
+        are removed and the numbering continues.
         Without a checkpoint (killed while settling) the run starts over."""
         out = Path(out_dir)
         toml = out / "scene.toml"
@@ -718,7 +834,7 @@ class Run:
             scene = scene.with_overrides(overrides)
         ck_path = out / "checkpoint.npz"
         if not ck_path.exists():
-            run = cls.create(scene, out, overwrite=True, progress=progress, console=console)
+            run = cls.create(scene, out, overwrite=True, progress=progress, console=console, frames=frames)
             run.log("no checkpoint found: started over from the settled bed")
             return run
         try:
@@ -753,6 +869,8 @@ class Run:
                   pass_steps_timed=meta.get("pass_steps_timed", 0), display=display)
         if run.steps_per_pass != int(meta["steps_per_pass"]):
             raise RunError("steps per pass changed since the checkpoint")
+        if frames and scene.run.frames_every:
+            run.enable_frames(**(frames if isinstance(frames, dict) else {}))
         saved_rt = meta.get("runtime", {})
         run.log(f"resumed from checkpoint at pass {n_done}, step {engine.step_count} "
                 f"(t = {engine.time:.6g} s)")
@@ -991,6 +1109,7 @@ class Run:
                 self.checkpoint()
         except (_Stop, KeyboardInterrupt) as exc:
             self.interrupted = True
+            self.finish_outputs(movie=False)
             if self._in_step:
                 # A second Ctrl-C inside a step: the state may be half-updated.
                 self._in_step = False
@@ -1007,6 +1126,7 @@ class Run:
         finally:
             if use_signal:
                 signal.signal(signal.SIGINT, previous)
+        self.finish_outputs()
         fit = self.last_fit or {}
         self.log(f"done: {self.passes_done} passes; fit: {fit.get('verdict', 'n/a')}")
         return self
@@ -1093,6 +1213,10 @@ def _rollback(out: Path, meta: dict):
                 dropped += 1
         if dropped:
             notes.append(f"removed {dropped} snapshot files after pass {n_done}")
+    from .frames import rollback_frames
+    dropped_frames = rollback_frames(out, int(meta["step"]))
+    if dropped_frames:
+        notes.append(f"removed {dropped_frames} frames written after the checkpoint (step {int(meta['step'])})")
     for tmp in list(out.glob(".*.tmp")) + (list(snap.glob(".*.tmp")) if snap.is_dir() else []):
         tmp.unlink()
     if rows:
@@ -1103,12 +1227,14 @@ def _rollback(out: Path, meta: dict):
 def run_scene(scene_or_preset: Union[S.Scene, str], out_dir: Union[str, Path, None] = None,
               passes: Optional[int] = None, overrides: Iterable[str] = (), *, use_cache: bool = True,
               overwrite: bool = False, progress: Optional[bool] = None, console: bool = True,
-              frame_callbacks: Sequence[Callable] = (), pass_callbacks: Sequence[Callable] = ()) -> Run:
+              frame_callbacks: Sequence[Callable] = (), pass_callbacks: Sequence[Callable] = (),
+              frames: Union[bool, dict] = True, movie: bool = True) -> Run:
     """Create and run a scene (a :class:`~bladeseg.scene.Scene`, a preset name
     or a path to a scene TOML file) in ``out_dir``; returns the finished
     :class:`Run` (``run.metrics``, ``run.metrics_arrays()``, ``run.last_fit``).
 
-    ``overrides``: ``key=value`` strings, as ``bladeseg run --set``."""
+    ``overrides``: ``key=value`` strings, as ``bladeseg run --set``; ``frames``,
+    ``movie``: see :meth:`Run.create` and ``Run.make_movie``."""
     scene = scene_or_preset
     if isinstance(scene, (str, Path)):
         text = str(scene)
@@ -1117,7 +1243,8 @@ def run_scene(scene_or_preset: Union[S.Scene, str], out_dir: Union[str, Path, No
         else:
             scene = S.preset(text)
     run = Run.create(scene, out_dir, passes, overrides=overrides, use_cache=use_cache, overwrite=overwrite,
-                     progress=progress, console=console)
+                     progress=progress, console=console, frames=frames)
+    run.make_movie = movie
     run.frame_callbacks.extend(frame_callbacks)
     run.pass_callbacks.extend(pass_callbacks)
     return run.run()

@@ -1309,6 +1309,9 @@ def demo() -> Scene:
       halves the wall time per pass (measured: 1000 steps in 2.0 s at
       0.4 mm, 1.0 s at 1.2 mm, 1.1 s at 1.6 mm). The skin changes no physics.
     Together about 230x fewer particle-steps per pass than ``h5.7-r2.5``.
+
+    Frames are on (``run.frames_every = 0.1`` s: 172 side-view frames over the
+    30 passes of 0.57 s), so the run directory ends with ``movie.mp4``.
     """
     return Scene(name="demo",
                  bed=BedSpec(depth_over_dL=5.7),
@@ -1317,7 +1320,7 @@ def demo() -> Scene:
                  contact=ContactSpec(contact_time=2e-3),
                  numerics=NumericsSpec(tc_over_dt=25.0, skin=1.2e-3),
                  preparation=PreparationSpec(start="rest", max_settle_time=2.0),
-                 run=RunSpec(passes=30, checkpoint_every_passes=5))
+                 run=RunSpec(passes=30, checkpoint_every_passes=5, frames_every=0.1))
 
 
 def tiny() -> Scene:
