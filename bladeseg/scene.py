@@ -1296,8 +1296,10 @@ def demo() -> Scene:
       disturbed zones ahead of and behind the blade come closer through the
       periodic boundary (5 h is the validation's warning threshold).
     * t_c = 2 ms (study 0.5 ms): 4x longer steps; contacts 16x softer, so
-      overlaps under the bed's weight grow to about 1 % of d_S and collisions
-      last longer, which slightly changes dense-flow rheology.
+      overlaps grow: about 9 % of d_S in the settled bed and 20-35 % of d_S
+      at the blade's collisions (measured max overlap 0.36 mm at rest,
+      0.7-1.4 mm per pass), and collisions last longer, which changes the
+      dense-flow rheology; treat the demo as an illustration, not a result.
     * dt = t_c/25 (study t_c/50): 2x fewer steps; coarser resolution of each
       collision (restitution and duration less exact).
     * v_b = 0.4 m/s (study 0.1 m/s): 4x fewer steps per pass; a more inertial
