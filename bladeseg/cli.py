@@ -8,6 +8,7 @@
     bladeseg fit RUN_DIR
     bladeseg validate [--json] [--case NAME ...]
     bladeseg bench engine ...
+    bladeseg study accuracy [--quick] ...
     bladeseg render RUN_DIR [--pass N ...] [--mode side|perspective] [--color-by ...] [--size WxH]
     bladeseg movie RUN_DIR [--fps 20] [--size WxH] [--gif] [--from auto|frames|snapshots]
     bladeseg view (--preset NAME | SCENE.toml) [--size WxH] [--max-frames K] [--screenshot PNG]
@@ -326,12 +327,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("what", help="engine")
 
     for name, text in (("render", "render frames of a run"), ("movie", "make a movie of a run"),
-                       ("view", "interactive viewer")):
+                       ("view", "interactive viewer"),
+                       ("study", "accuracy against wall time: 'bladeseg study accuracy --help'")):
         sub.add_parser(name, help=text, add_help=False)
     return ap
 
 
-PASSTHROUGH = {"bench", "render", "movie", "view"}
+PASSTHROUGH = {"bench", "render", "movie", "view", "study"}
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -369,6 +371,9 @@ def _main(argv) -> int:
                     return 0
                 raise CliError("name a benchmark: bladeseg bench engine [options]")
             return cmd_bench(argparse.Namespace(what=rest[0]), rest[1:])
+        if command == "study":
+            from . import study
+            return int(study.main(rest) or 0)
         return cmd_render(command, rest)
     args = parser.parse_args(argv)
     if args.version:

@@ -1,0 +1,130 @@
+"""The accuracy study (``bladeseg study accuracy --quick``) on a subset of
+knobs: one real run per variant plus two reference seeds, then the table,
+the files and the trends that must hold."""
+import csv
+import json
+import math
+
+import pytest
+
+from bladeseg import study
+
+TC = (40.0, 20.0, 10.0)
+
+
+@pytest.fixture(scope="module")
+def result(tmp_path_factory):
+    out = tmp_path_factory.mktemp("accuracy")
+    cache = tmp_path_factory.mktemp("cache")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("BLADESEG_CACHE", str(cache))
+        res = study.accuracy_study(quick=True, knobs=["tc_over_dt", "normal_clamp"],
+                                   values={"tc_over_dt": list(TC)}, out=out, log=None)
+    return res
+
+
+def _rows(res, knob=None, role="variant"):
+    return [r for r in res.rows if r["role"] == role and (knob is None or r["knob"] == knob)]
+
+
+def test_one_row_per_variant_plus_reference_seeds(result):
+    refs = _rows(result, role="reference")
+    assert [r["label"] for r in refs] == ["reference-seed0", "reference-seed1"]
+    assert [r["seed"] for r in refs] == [0, 1]
+    assert [r["value"] for r in _rows(result, "tc_over_dt")] == ["20", "10"]
+    assert [r["value"] for r in _rows(result, "normal_clamp")] == ["true"]
+    assert len(result.rows) == 2 + 2 + 1
+    for r in result.rows:
+        assert r["passes"] == 2
+        assert (result.out_dir / "runs" / r["label"] / "metrics.csv").exists()
+
+
+def test_cost_per_pass_falls_with_tc_over_dt(result):
+    # the cost is counted in steps, not timed: wall times belong to benchmarks
+    steps = [r["steps_per_pass"] for r in _rows(result, role="reference")] + \
+        [r["steps_per_pass"] for r in _rows(result, "tc_over_dt")]
+    assert steps == [8000, 8000, 4000, 2000]
+    for r in result.rows:
+        assert r["wall_per_pass"] > 0
+
+
+def test_analytic_errors_grow_as_tc_over_dt_falls(result):
+    ref = _rows(result, role="reference")[0]
+    v20, v10 = _rows(result, "tc_over_dt")
+    for q in ("impact_restitution_error", "impact_duration_error", "wall_impact_restitution_error"):
+        assert ref[q] < v20[q] < v10[q], q
+    assert v10["impact_restitution_error"] > 2 * ref["impact_restitution_error"]
+    # the clamp ends contacts early: a larger restitution error than the reference at the same dt
+    clamp = _rows(result, "normal_clamp")[0]
+    assert clamp["impact_restitution_error"] > 2 * ref["impact_restitution_error"]
+
+
+def test_reference_seeds_give_a_noise_floor(result):
+    ref = result.reference
+    assert ref["seeds"] == 2
+    for name in ("ycm_rise_per_pass", "ycm_last", "packing_fraction", "profile_rms"):
+        assert ref[name]["std"] > 0 and math.isfinite(ref[name]["floor"]), name
+        assert ref[name]["floor"] > ref[name]["std"]
+    a, b = _rows(result, role="reference")
+    assert a["ycm_last"] != b["ycm_last"]
+    for r in result.rows:
+        assert 0.5 < r["packing_fraction"] < 0.75
+        assert 0 < r["max_overlap_over_d_small"] < 0.5
+        assert r["wall_per_pass"] > 0 and r["particle_steps_per_second"] > 0
+        assert r["profile_rms"] >= 0
+        # errors are distances to the reference mean
+        assert r["ycm_last_error"] == pytest.approx(abs(r["ycm_last"] - ref["ycm_last"]["mean"]))
+    # two seeds sit symmetrically about their mean
+    assert a["ycm_last_error"] == pytest.approx(b["ycm_last_error"])
+
+
+def test_outputs_exist_and_parse(result):
+    p = result.paths
+    with open(p["csv"], newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == len(result.rows)
+    assert list(rows[0]) == list(study.CSV_COLUMNS)
+    assert float(rows[0]["wall_per_pass"]) > 0
+    doc = json.loads(p["json"].read_text())
+    assert len(doc["rows"]) == len(result.rows)
+    assert doc["settings"]["knobs"]["tc_over_dt"] == list(TC)
+    assert doc["reference"]["ycm_last"]["std"] > 0
+    png = p["png"].read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    md = p["md"].read_text()
+    assert md.count("\n| ") == len(result.rows) + 1  # rows + noise floor (after the header)
+    assert "noise floor" in md and "tc_over_dt-10" in md
+
+
+def test_bad_requests_are_refused():
+    with pytest.raises(ValueError, match="unknown knob"):
+        study.accuracy_study(quick=True, knobs=["nope"], log=None, write=False)
+    with pytest.raises(ValueError, match="2 seeds"):
+        study.accuracy_study(quick=True, seeds=1, log=None, write=False)
+    with pytest.raises(ValueError, match="at least one variant"):
+        study.accuracy_study(quick=True, knobs=["tc_over_dt"], values={"tc_over_dt": [40]}, log=None,
+                             write=False)
+
+
+def test_single_precision_variant_runs_in_a_worker(tmp_path, monkeypatch):
+    """A variant in another precision than this process's runs through
+    ``python -m bladeseg.study worker`` and comes back as the same statistics."""
+    from bladeseg import runtime
+    from bladeseg import scene as S
+    monkeypatch.setenv("BLADESEG_CACHE", str(tmp_path / "cache"))
+    assert runtime.current().precision == "f64"
+    base = S.preset("tiny").with_overrides(study.QUICK_BASE_OVERRIDES)
+    scene = study._scene_for(base, {"numerics.tc_over_dt": 10.0, "numerics.precision": "f32"}, 0,
+                             "precision-f32", 1, "cpu")
+    stats = study.run_variant(scene, tmp_path / "f32")
+    assert S.Scene.from_toml(tmp_path / "f32" / "scene.toml").numerics.precision == "f32"
+    assert stats["passes"] == 1 and stats["wall_per_pass"] > 0
+    assert 0.5 < stats["packing_fraction"] < 0.75 and len(stats["profile"]) > 3
+    f64 = study.impact_accuracy(scene.with_overrides({"numerics.precision": "f64"}))
+    for k, v in f64.items():  # f32 velocities and forces: the same impact to ~1e-4
+        assert stats[k] == pytest.approx(v, abs=2e-4), k
+
+
+def test_main_refuses_unknown_knob(capsys):
+    assert study.main(["accuracy", "--quick", "--knobs", "nope"]) == 2
+    assert "unknown knob" in capsys.readouterr().err
