@@ -114,10 +114,11 @@ def test_bench_forwards_its_arguments(monkeypatch):
     assert seen == [["--steps", "10", "--threads", "1"]]
 
 
-def test_render_placeholders_without_a_renderer(capsys):
+def test_render_commands_say_so_when_the_renderer_is_missing(capsys, monkeypatch):
     import importlib.util
-    if importlib.util.find_spec("bladeseg.render_cli") is not None:
-        pytest.skip("a renderer is installed")
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "bladeseg.render_cli" else real(name, *a))
     for command in ("render", "movie", "view"):
         assert cli.main([command, "somewhere"]) == 2
         assert "rendering is not installed" in capsys.readouterr().err
