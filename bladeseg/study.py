@@ -178,40 +178,11 @@ WITHIN_NOISE_FACTOR = 2.0
 
 # ---------------------------------------------------------------------- analytic
 def _impact(model, dt, onto_wall: bool):
-    """(duration / t_c, restitution) of a head-on impact without gravity or
-    friction (two equal 4 mm spheres, or one onto a frozen 2.2 mm wall sphere),
-    contact starting 0.37 of a step after a step boundary, as in
-    :func:`bladeseg.validate.impact` but with any :class:`ContactModel`."""
-    from . import kinds as K
-    from .effects import Effects
-    from .engine import Engine
-    from .particles import Box, ParticleArrays
-    from .validate import _zero_crossings
-    r1 = 2e-3
-    r2 = 1.1e-3 if onto_wall else r1
-    speed = 0.5
-    closing = speed if onto_wall else 2 * speed
-    gap = 10.37 * closing * dt
-    L = 0.1
-    z1, z2 = 0.05 - r1 - gap / 2, 0.05 + r2 + gap / 2
-    v = [[0, 0, speed], [0, 0, 0 if onto_wall else -speed]]
-    p = ParticleArrays([[0.05, 0.05, z1], [0.05, 0.05, z2]], [r1, r2],
-                       [K.SMALL, K.WALL if onto_wall else K.SMALL], v)
-    e = Engine(p, Box(L, L, L), model, dt=dt,
-               effects=Effects(gravity=False, friction=False, rotation=False, kinematic=onto_wall))
-    # long enough for the softest contact (the sphere kinematic mass lengthens it)
-    steps = int(round(8 * model.contact_time / dt)) + 20
-    t, overlap = [0.0], [r1 + r2 - np.linalg.norm(e.positions()[1] - e.positions()[0])]
-    for _ in range(steps):
-        e.step()
-        x = e.positions()
-        t.append(e.time)
-        overlap.append(r1 + r2 - float(np.linalg.norm(x[1] - x[0])))
-    v_after = e.velocities()
-    e.close()
-    cross = _zero_crossings(np.array(t), np.array(overlap))
-    duration = cross[1] - cross[0] if len(cross) >= 2 else math.nan
-    return duration / model.contact_time, float(v_after[1, 2] - v_after[0, 2]) / closing
+    """(duration / t_c, restitution) of :func:`bladeseg.validate.measure_impact`,
+    run long enough for the softest contact (a wall sphere's own mass in m_eff
+    lengthens it)."""
+    from .validate import measure_impact
+    return measure_impact(model, dt, onto_wall=onto_wall, periods=8.0)
 
 
 _IMPACTS: dict = {}

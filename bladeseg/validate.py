@@ -57,18 +57,17 @@ def _zero_crossings(t, y):
 
 
 # ------------------------------------------------------------------ impacts
-def impact(radius_ratio: float = 1.0, onto_wall: bool = False, contact_time: float = 0.5e-3,
-           restitution: float = 0.8, tc_over_dt: float = 50.0, speed: float = 0.5,
-           phase: float = 0.37, tolerance: float = 0.005):
-    """Head-on collision without gravity or friction; with ``onto_wall`` a free
-    sphere strikes a frozen wall sphere (infinitely heavy in m_eff).
+def measure_impact(model: ContactModel, dt: float, radius_ratio: float = 1.0, onto_wall: bool = False,
+                   speed: float = 0.5, phase: float = 0.37, periods: float = 3.0):
+    """(duration / t_c, restitution) of a head-on collision without gravity or
+    friction, for any contact model and time step; with ``onto_wall`` a free
+    4 mm sphere strikes a frozen 2.2 mm wall sphere.
 
     The gap is chosen so that contact begins ``phase`` of a step after a step
     boundary (an exact hit on a boundary is the worst case of first-order
-    contact detection)."""
+    contact detection); the run lasts ``periods`` contact times after it."""
     r1 = 2e-3
     r2 = 1.1e-3 if onto_wall else r1 * radius_ratio
-    dt = contact_time / tc_over_dt
     closing = speed if onto_wall else 2 * speed
     gap = (10 + phase) * closing * dt
     L = 0.1
@@ -76,10 +75,9 @@ def impact(radius_ratio: float = 1.0, onto_wall: bool = False, contact_time: flo
     v = [[0, 0, speed], [0, 0, 0 if onto_wall else -speed]]
     p = ParticleArrays([[0.05, 0.05, z1], [0.05, 0.05, z2]], [r1, r2],
                        [K.SMALL, K.WALL if onto_wall else K.SMALL], v)
-    model = ContactModel(contact_time, restitution, friction=0.0)
     e = Engine(p, Box(L, L, L), model, dt=dt,
                effects=Effects(gravity=False, friction=False, rotation=False, kinematic=onto_wall))
-    steps = int(3 * tc_over_dt + 20)
+    steps = int(round(periods * model.contact_time / dt)) + 20
     t, overlap = [0.0], [r1 + r2 - np.linalg.norm(e.positions()[1] - e.positions()[0])]
     for _ in range(steps):
         e.step()
@@ -90,11 +88,20 @@ def impact(radius_ratio: float = 1.0, onto_wall: bool = False, contact_time: flo
     e.close()
     cross = _zero_crossings(np.array(t), np.array(overlap))
     duration = cross[1] - cross[0] if len(cross) >= 2 else math.nan
-    rel_before = closing
-    rel_after = (v_after[1, 2] - v_after[0, 2])
+    return duration / model.contact_time, float(v_after[1, 2] - v_after[0, 2]) / closing
+
+
+def impact(radius_ratio: float = 1.0, onto_wall: bool = False, contact_time: float = 0.5e-3,
+           restitution: float = 0.8, tc_over_dt: float = 50.0, speed: float = 0.5,
+           phase: float = 0.37, tolerance: float = 0.005):
+    """Head-on collision (see :func:`measure_impact`): the contact lasts t_c and
+    restitutes epsilon."""
+    model = ContactModel(contact_time, restitution, friction=0.0)
+    duration, measured = measure_impact(model, contact_time / tc_over_dt, radius_ratio, onto_wall,
+                                        speed, phase)
     name = "sphere on wall sphere" if onto_wall else f"head-on, radius ratio {radius_ratio:g}"
-    return [Check(name, "contact duration / t_c", 1.0, duration / contact_time, tolerance),
-            Check(name, "restitution", restitution, rel_after / rel_before, tolerance)]
+    return [Check(name, "contact duration / t_c", 1.0, duration, tolerance),
+            Check(name, "restitution", restitution, measured, tolerance)]
 
 
 # ------------------------------------------------------------------ surfaces
