@@ -395,7 +395,7 @@ class Engine:
 
     def step(self, n: int = 1):
         """Advance n steps."""
-        s, rows = self.state, self.rows
+        s = self.state
         g = self.gravity
         half_skin_sq = (0.5 * self.skin) ** 2
         half_kin_skin_sq = (0.5 * self.kinematic_skin) ** 2

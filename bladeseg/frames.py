@@ -389,7 +389,7 @@ class NotebookWatcher:
             self.frames.append(image)
         try:
             from IPython import get_ipython
-            from IPython.display import HTML, Image, display
+            from IPython.display import HTML, display
         except ImportError:
             print(text)
             return

@@ -1,7 +1,5 @@
 """The bladeseg command line: presets, errors, fit, validate/bench forwarding, run and resume."""
 import json
-import math
-import os
 import subprocess
 import sys
 

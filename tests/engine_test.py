@@ -97,7 +97,7 @@ def test_two_cell_periodic_direction_counts_each_pair_once():
     p = ParticleArrays([[0.001, 0.01, 0.001], [0.0095, 0.01, 0.0095]], [r, r], [K.SMALL, K.SMALL])
     e = Engine(p, Box(0.0105, 0.05, 0.0105), SOFT, effects=Effects(gravity=False, kinematic=False), skin=1e-3)
     assert e.grid.ncx == 2 and e.grid.ncz == 2
-    idx, cnt = e.rows.index.to_numpy(), e.rows.count.to_numpy()
+    cnt = e.rows.count.to_numpy()
     assert cnt.sum() == 1  # half rows: the pair once, in one row
     e.close()
 
