@@ -32,9 +32,18 @@ from typing import Optional, Sequence
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
-PRESET_RATE = 1.9e6
-"""Default throughput [particle-steps/s] for ``bladeseg presets`` estimates:
-measured for the ``demo`` preset (3881 particles) on 2 CPU cores in f64."""
+MEASURED_RATES = ((3881, 3.4e6), (14790, 1.05e7))
+"""Throughput [particle-steps/s] measured on 2 CPU cores in f64: the ``demo``
+preset (3881 particles, 30 passes) and one full pass of ``h5.7-r2.5`` (14 790
+particles). ``bladeseg presets`` interpolates in the particle count between
+them and holds the larger value beyond (small systems pay more fixed cost per
+step; larger ones were not measured)."""
+
+
+def estimated_rate(n_particles: int) -> float:
+    (n0, r0), (n1, r1) = MEASURED_RATES
+    w = min(1.0, max(0.0, (n_particles - n0) / (n1 - n0)))
+    return r0 + w * (r1 - r0)
 
 
 class CliError(Exception):
@@ -147,13 +156,13 @@ def cmd_resume(args) -> int:
 
 def cmd_presets(args) -> int:
     from . import scene as S
-    rate = args.rate
     rows = []
     for name in S.list_presets():
         scene = S.preset(name)
         c = S.estimate_counts(scene)
         steps = max(1, int(round(scene.L_z / (scene.blade.speed * scene.dt))))
         cost = c.total * steps
+        rate = args.rate or estimated_rate(c.total)
         rows.append((name, c.large, c.small, c.wall, c.blade, c.total, steps, cost, cost / rate,
                      scene.run.passes, S.preset_description(name)))
     header = ("preset", "large", "small", "wall", "blade", "total", "steps/pass", "p-steps/pass",
@@ -165,9 +174,10 @@ def cmd_presets(args) -> int:
         print("  ".join(cell.ljust(w) if i == 0 else cell.rjust(w) for i, (cell, w) in enumerate(zip(row, widths))))
         if k == 0:
             print("  ".join("-" * w for w in widths))
-    print(f"\nwall/pass estimated at {rate:.3g} particle-steps/s (--rate; the default is the 'demo' preset "
-          f"measured on 2 CPU cores in f64; a GPU runs large beds much faster). "
-          f"Settling is extra (cached).")
+    how = (f"{args.rate:.3g} particle-steps/s (--rate)" if args.rate else
+           "throughputs measured on 2 CPU cores in f64 (3.4e6 particle-steps/s for demo, 1.05e7 for "
+           "one pass of h5.7-r2.5; --rate to override)")
+    print(f"\nwall/pass estimated at {how}; a GPU runs large beds faster. Settling is extra (cached).")
     if args.describe:
         print()
         for r in rows:
@@ -309,8 +319,8 @@ def build_parser() -> argparse.ArgumentParser:
     numerics(p)
 
     p = sub.add_parser("presets", help="list the preset scenes with their cost")
-    p.add_argument("--rate", type=float, default=PRESET_RATE,
-                   help=f"throughput for the estimates, particle-steps/s (default {PRESET_RATE:.3g})")
+    p.add_argument("--rate", type=float, default=None,
+                   help="throughput for the estimates, particle-steps/s (default: measured rates)")
     p.add_argument("--describe", action="store_true", help="also print each preset's description")
 
     p = sub.add_parser("fit", help="refit Y_CM(N) of a run, write fit.json and ycm.png")
