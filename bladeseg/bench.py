@@ -28,17 +28,18 @@ SCENES = {
 SETTLE = ["preparation.start=rest", "preparation.max_settle_time=0.8", "preparation.rest_kinetic_energy=1e-3"]
 
 
-def bench_scene(name: str, effects_off=()):
+def bench_scene(name: str, overrides=()):
+    """The benchmark scene; ``overrides`` ("key=value", as ``bladeseg run --set``)
+    resize it, e.g. ``domain.width_over_dL=12`` for twice the particles."""
     from . import scene as S
-    sc = S.preset("h5.7-r2.5").with_overrides(SCENES[name] + SETTLE + ["name=bench-" + name])
-    return sc
+    return S.preset("h5.7-r2.5").with_overrides(SCENES[name] + SETTLE + ["name=bench-" + name] + list(overrides))
 
 
 def worker(a):
     from . import runtime
     runtime.init(arch=a.arch, precision=a.precision, threads=a.threads)
     from . import prepare
-    sc = bench_scene(a.scene)
+    sc = bench_scene(a.scene, a.set or ())
     settle_scene = sc.with_overrides(["numerics.precision=f64"])
     engine, report = prepare.settled_engine(settle_scene, log=None)
     if a.settle_only:
@@ -101,6 +102,8 @@ def main(argv=None):
     ap.add_argument("--lammps", nargs="?", const="auto", default=None,
                     help="also run the LAMMPS peer (path to its bench script, or auto-detect)")
     ap.add_argument("--lammps-configs", default="serial,mpi2")
+    ap.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="override a scene key, e.g. domain.width_over_dL=12 (repeatable)")
     ap.add_argument("--repeats", type=int, default=3,
                     help="alternating rounds; the table reports each configuration's median (shared "
                          "machines scatter single runs by 10-30 %%)")
@@ -108,6 +111,10 @@ def main(argv=None):
     a = ap.parse_args(argv)
 
     common = ["--scene", a.scene, "--steps", str(a.steps), "--arch", a.arch]
+    for kv in a.set or ():
+        common += ["--set", kv]
+    if a.set and a.lammps:
+        raise SystemExit("--set changes the scene; the LAMMPS peer runs only its own scenes: drop --lammps")
     print("preparing the settled bed (cached after the first time)...", file=sys.stderr, flush=True)
     _run_worker(common + ["--precision", "f64", "--settle-only"])
     configs = [(p, t, "") for p in a.precision.split(",") for t in a.threads.split(",")]
@@ -211,6 +218,7 @@ def _worker_main(argv):
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--effects-off", default="")
     ap.add_argument("--settle-only", action="store_true")
+    ap.add_argument("--set", action="append")
     worker(ap.parse_args(argv))
 
 

@@ -1,0 +1,34 @@
+"""`bladeseg bench engine` in a quick mode (a tiny, soft version of its scene):
+the protocol, not the speed. Throughput itself is measured by the command,
+never asserted by tests."""
+import json
+import subprocess
+import sys
+
+from bladeseg import bench
+from bladeseg import scene as S
+
+QUICK = ["bed.depth_over_dL=2", "domain.width_over_dL=2.6", "domain.length_over_h=5",
+         "contact.contact_time=4e-3", "numerics.tc_over_dt=20", "numerics.skin=1.2e-3",
+         "preparation.max_settle_time=0.3"]
+
+
+def test_bench_quick_mode(tmp_path, monkeypatch):
+    monkeypatch.setenv("BLADESEG_CACHE", str(tmp_path))
+    cmd = [sys.executable, "-m", "bladeseg.bench", "--scene", "small", "--steps", "50", "--repeats", "2",
+           "--precision", "f64", "--threads", "1", "--json"]
+    for kv in QUICK:
+        cmd += ["--set", kv]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    result = json.loads(out.stdout)
+    expected_atoms = S.estimate_counts(bench.bench_scene("small", QUICK)).total
+    runs, summary = result["runs"], result["summary"]
+    assert len(runs) == 2 * 2  # (f64, 1 thread) and the effects-off row, two rounds each
+    assert {r["round"] for r in runs} == {0, 1}
+    assert all(r["atoms"] == expected_atoms and r["steps"] == 50 for r in runs)
+    assert len(summary) == 2
+    on, off = summary
+    assert "friction=on" in on["effects"] and "friction=off, rotation=off" in off["effects"]
+    for r in summary:
+        assert r["rounds"] == 2 and r["min_atom_steps_per_s"] <= r["atom_steps_per_s"] <= r["max_atom_steps_per_s"]
