@@ -99,8 +99,11 @@ def place_kinematic(s: ti.template(), t: ti.f64):
 
 @ti.kernel
 def kinetic_energy(s: ti.template()) -> ti.f64:
-    """Translational + rotational kinetic energy of the free particles [J]."""
-    e = 0.0
+    """Translational + rotational kinetic energy of the free particles [J].
+    Summed serially: a parallel float sum depends on thread timing in its last
+    bits, and the settle's rest criterion compares this value."""
+    e = ti.cast(0.0, ti.f64)
+    ti.loop_config(serialize=True)
     for i in range(s.n):
         if s.kind[i] < FIRST_KINEMATIC:
             v = ti.cast(s.velocity[i], ti.f64)
