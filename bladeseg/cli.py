@@ -76,7 +76,7 @@ def _load_scene(args):
         value = getattr(args, key)
         if value is not None:
             overrides.append(f"numerics.{key}={value}")
-    if args.passes is not None:
+    if getattr(args, "passes", None) is not None:
         overrides.append(f"run.passes={args.passes}")
     if getattr(args, "frames_every", None) is not None:
         if not args.frames_every > 0:

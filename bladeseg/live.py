@@ -100,22 +100,12 @@ def _parse(argv):
 
 
 def _scene(args):
-    from . import scene as S
-    if args.preset and args.scene:
-        raise ViewerError("give either --preset NAME or a SCENE.toml, not both")
-    if args.preset:
-        scene = S.preset(args.preset)
-    elif args.scene:
-        if not Path(args.scene).exists():
-            raise ViewerError(f"scene file {args.scene} does not exist")
-        scene = S.Scene.from_toml(args.scene)
-    else:
-        raise ViewerError("name a scene: --preset NAME (see 'bladeseg presets') or a SCENE.toml file")
-    overrides = list(args.set or [])
-    for key in ("arch", "precision", "threads"):
-        if getattr(args, key) is not None:
-            overrides.append(f"numerics.{key}={getattr(args, key)}")
-    return scene.with_overrides(overrides) if overrides else scene
+    """The scene named on the command line, resolved as ``bladeseg run`` does."""
+    from .cli import CliError, _load_scene
+    try:
+        return _load_scene(args)
+    except CliError as err:
+        raise ViewerError(str(err)) from None
 
 
 def parse_keys(text: str) -> list[str]:

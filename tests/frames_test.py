@@ -26,14 +26,6 @@ def tiny_scene(*overrides):
     return S.preset("tiny").with_overrides(["run.checkpoint_every_passes=1", *overrides])
 
 
-@pytest.fixture(scope="module", autouse=True)
-def bed_cache(tmp_path_factory):
-    path = tmp_path_factory.mktemp("bed-cache")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("BLADESEG_CACHE", str(path))
-        yield path
-
-
 @pytest.fixture(scope="module")
 def without_frames(tmp_path_factory):
     out = tmp_path_factory.mktemp("no-frames")

@@ -44,15 +44,6 @@ def tiny_scene(*overrides):
     return scene.with_overrides({"domain.headroom": aligned_headroom(scene)})
 
 
-@pytest.fixture(scope="module", autouse=True)
-def bed_cache(tmp_path_factory):
-    """Keep the user's settled-bed cache untouched."""
-    path = tmp_path_factory.mktemp("bed-cache")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("BLADESEG_CACHE", str(path))
-        yield path
-
-
 def same_metrics(a, b):
     assert len(a) == len(b)
     for ra, rb in zip(a, b):
