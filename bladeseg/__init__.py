@@ -16,11 +16,11 @@ _os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
 _os.environ.setdefault("TI_LOG_LEVEL", "warn")
 
 _LAZY = {
-    "run_scene": "run", "Run": "run", "RunError": "run", "RunInterrupted": "run",
-    "read_metrics": "run", "read_profiles": "run", "refit": "run",
-    "Scene": "scene", "preset": "scene", "list_presets": "scene",
-    "FrameWriter": "frames", "current_frame": "frames", "NotebookWatcher": "frames",
-    "write_run_movie": "frames", "show": "render", "FrameRenderer": "render",
+    "run_scene": "sim.run", "Run": "sim.run", "RunError": "sim.run", "RunInterrupted": "sim.run",
+    "read_metrics": "sim.run", "read_profiles": "sim.run", "refit": "sim.run",
+    "Scene": "config", "preset": "config", "list_presets": "config",
+    "FrameWriter": "viz.frames", "current_frame": "viz.frames", "NotebookWatcher": "viz.frames",
+    "write_run_movie": "viz.frames", "show": "viz.renderer", "FrameRenderer": "viz.renderer",
 }
 
 __all__ = ["__version__", *_LAZY]

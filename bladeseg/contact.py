@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import kinds as K
+from bladeseg import kinds as K
 
 TANGENTIAL_RATIO = 2.0 / 7.0  # k_t / k_n and gamma_t / gamma_n, as in the study
 

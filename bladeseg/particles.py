@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import kinds as K
+from bladeseg import kinds as K
 
 
 @dataclass

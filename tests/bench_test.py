@@ -5,8 +5,8 @@ import json
 import subprocess
 import sys
 
-from bladeseg import bench
-from bladeseg import scene as S
+from bladeseg.studies import bench
+from bladeseg import config as S
 
 QUICK = ["bed.depth_over_dL=2", "domain.width_over_dL=2.6", "domain.length_over_h=5",
          "contact.contact_time=4e-3", "numerics.tc_over_dt=20", "numerics.skin=1.2e-3",

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from bladeseg import cli
-from bladeseg import run as R
-from bladeseg import scene as S
+from bladeseg.sim import run as R
+from bladeseg import config as S
 
 pytestmark = pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning")
 
@@ -84,7 +84,7 @@ class _Check:
 
 
 def test_validate_reports_and_sets_the_exit_code(monkeypatch, capsys):
-    from bladeseg import validate
+    from bladeseg.studies import validate
     seen = []
 
     def fake(names=None):
@@ -105,7 +105,7 @@ def test_validate_reports_and_sets_the_exit_code(monkeypatch, capsys):
 
 
 def test_bench_forwards_its_arguments(monkeypatch):
-    from bladeseg import bench
+    from bladeseg.studies import bench
     seen = []
     monkeypatch.setattr(bench, "main", lambda argv=None: seen.append(argv) or 0)
     assert cli.main(["bench", "engine", "--steps", "10", "--threads", "1"]) == 0

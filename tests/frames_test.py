@@ -12,9 +12,11 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from bladeseg import cli, frames as F, render
-from bladeseg import run as R
-from bladeseg import scene as S
+from bladeseg import cli
+from bladeseg.viz import frames as F
+from bladeseg.viz import renderer as render
+from bladeseg.sim import run as R
+from bladeseg import config as S
 
 pytestmark = pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning")
 REPO = Path(__file__).resolve().parents[1]

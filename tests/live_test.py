@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from bladeseg import kinds as K
-from bladeseg import render
+from bladeseg.viz import renderer as render
 
 XVFB = shutil.which("Xvfb")
 VIEW = [sys.executable, "-m", "bladeseg.cli", "view", "--preset", "tiny", "--threads", "2"]
@@ -98,7 +98,8 @@ def test_viewer_without_a_display_says_so(tmp_path):
 
 def test_viewer_keys_without_a_window():
     """Key handling on a stub engine: pause, speed factor, colour cycle."""
-    from bladeseg import live, scene as S
+    from bladeseg.viz import live
+    from bladeseg import config as S
 
     class Engine:
         def __init__(self):

@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 
 from bladeseg import kinds as K
-from bladeseg import movie, render
+from bladeseg.viz import movie
+from bladeseg.viz import renderer as render
 
 REPO = Path(__file__).resolve().parents[1]
 W, H = 320, 180
@@ -433,7 +434,8 @@ def test_no_imgui_ini_left_in_working_directory(tmp_path):
     # One renderer closed explicitly, one dropped, one left for interpreter exit.
     result = _run_python("""
         import gc, os
-        from bladeseg import runtime, render
+        from bladeseg import runtime
+        from bladeseg.viz import renderer as render
         runtime.init(arch="cpu", precision="f64", threads=1)
         args = ([[0.01, 0.01, 0.01]], [0.004], [1], (0.02, 0.02, 0.02))
         for how in ("close", "drop", "exit"):
@@ -457,7 +459,8 @@ def test_no_imgui_ini_left_in_working_directory(tmp_path):
 def test_falls_back_to_numpy_without_vulkan(tmp_path):
     missing = str(tmp_path / "no_such_icd.json")
     result = _run_python("""
-        from bladeseg import runtime, render
+        from bladeseg import runtime
+        from bladeseg.viz import renderer as render
         runtime.init(arch="cpu", precision="f64", threads=1)
         r = render.FrameRenderer(64, 36, backend="auto")
         print("backend", r.backend)

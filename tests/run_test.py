@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from bladeseg import kinds as K
-from bladeseg import run as R
-from bladeseg import scene as S
+from bladeseg.sim import run as R
+from bladeseg import config as S
 
 TIMING = set(R.TIMING_COLUMNS)
 # tiny settles about 8 % shallower than its target h: the runner warns (tested once below)
@@ -266,7 +266,8 @@ def test_resume_after_sigkill_is_bit_exact(straight, tmp_path):
         import os, signal
         from bladeseg import runtime
         runtime.init(arch="cpu", precision="f64", threads=2)
-        from bladeseg import run as R, scene as S
+        from bladeseg.sim import run as R
+        from bladeseg import config as S
         run = R.Run.create(S.Scene.from_toml({str(tmp_path / 'scene.toml')!r}), {str(out)!r}, passes=2,
                            console=False)
         def kill(r, row):

@@ -10,8 +10,8 @@ import pytest
 from scipy.spatial import cKDTree
 
 from bladeseg import kinds as K
-from bladeseg import scene as S
-from bladeseg.scene import Scene
+from bladeseg import config as S
+from bladeseg.config import Scene
 
 
 @pytest.fixture(scope="module")

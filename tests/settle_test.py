@@ -6,8 +6,8 @@ import numpy as np
 
 from bladeseg import analysis as A
 from bladeseg import kinds as K
-from bladeseg import prepare
-from bladeseg import scene as S
+from bladeseg.sim import settle as prepare
+from bladeseg import config as S
 
 
 def test_poured_bed_settles():

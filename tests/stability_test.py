@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from bladeseg import kinds as K
-from bladeseg import prepare
-from bladeseg import scene as S
+from bladeseg.sim import settle as prepare
+from bladeseg import config as S
 from bladeseg.contact import ContactModel
 from bladeseg.effects import Effects
 from bladeseg.engine import Engine

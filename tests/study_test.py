@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from bladeseg import study
+from bladeseg.studies import accuracy as study
 
 TC = (40.0, 20.0, 10.0)
 
@@ -110,7 +110,7 @@ def test_single_precision_variant_runs_in_a_worker(tmp_path, monkeypatch):
     """A variant in another precision than this process's runs through
     ``python -m bladeseg.study worker`` and comes back as the same statistics."""
     from bladeseg import runtime
-    from bladeseg import scene as S
+    from bladeseg import config as S
     monkeypatch.setenv("BLADESEG_CACHE", str(tmp_path / "cache"))
     assert runtime.current().precision == "f64"
     base = S.preset("tiny").with_overrides(study.QUICK_BASE_OVERRIDES)

@@ -2,7 +2,7 @@
 match its analytic reference within the stated tolerance."""
 import pytest
 
-from bladeseg import validate as V
+from bladeseg.studies import validate as V
 
 
 @pytest.mark.parametrize("case", list(V.CASES))

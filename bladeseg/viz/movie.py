@@ -1,6 +1,6 @@
 """Movies from rendered frames: MP4 (H.264 through imageio-ffmpeg) or GIF.
 
-    from bladeseg.movie import frames_from_dir, write_movie
+    from bladeseg.viz.movie import frames_from_dir, write_movie
     write_movie(frames_from_dir("outputs/run/frames"), "outputs/run/movie.mp4", fps=20)
 
 Frames may be image arrays (H, W, 3|4, uint8 or floats in [0, 1]) or image

@@ -26,7 +26,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy import optimize, special, stats
 
-from . import kinds as K
+from bladeseg import kinds as K
 
 FOUR_THIRDS_PI = 4.0 * math.pi / 3.0
 

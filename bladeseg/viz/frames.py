@@ -38,7 +38,9 @@ From a notebook
 ---------------
 ::
 
-    from bladeseg import Run, frames, render
+    from bladeseg import Run
+    from bladeseg.viz import frames
+    from bladeseg.viz import renderer as render
     run = Run.create("tiny", "outputs/nb", passes=3)
     render.show(frames.current_frame(run))        # the current state, inline
     run.pass_callbacks.append(frames.NotebookWatcher())   # a frame + Y_CM line after every pass
@@ -58,8 +60,8 @@ from typing import Optional
 
 import numpy as np
 
-from . import analysis as A
-from . import kinds as K
+from bladeseg import analysis as A
+from bladeseg import kinds as K
 
 FRAMES_DIR = "frames"
 INDEX_NAME = "index.csv"
@@ -150,7 +152,7 @@ def framing(position, radius, kind, box, width=DEFAULT_WIDTH, height=None, mode=
     fitted to this (settled) state (:func:`bladeseg.render.fit_y_range`), with
     room for the blade's bump when ``scene`` is given; a side view's height
     fits the strip (None), a perspective view is 16:9 unless given."""
-    from . import render
+    from bladeseg.viz import renderer as render
     y_range = render.fit_y_range(position, radius, kind, box)
     if scene is not None and scene.has_blade:
         top = min(float(box[1]), scene.wall_top + scene.h + BUMP_ROOM * scene.h_b)
@@ -178,7 +180,7 @@ class FrameWriter:
 
     def __init__(self, run, directory=None, *, width=DEFAULT_WIDTH, height=None, mode="side",
                  color_by="species", backend="auto"):
-        from .render import FrameTiming
+        from bladeseg.viz.renderer import FrameTiming
         self.run = run
         self.scene = run.scene
         self.directory = Path(directory) if directory is not None else Path(run.out_dir) / FRAMES_DIR
@@ -197,7 +199,7 @@ class FrameWriter:
         return self.next_number
 
     def _setup(self, particles):
-        from .render import FrameRenderer
+        from bladeseg.viz.renderer import FrameRenderer
         ref = reference_state(self.run.out_dir)
         if ref is None:
             ref = dict(position=particles.position, radius=particles.radius, kind=particles.kind)
@@ -322,7 +324,7 @@ _shared = {}
 
 
 def _shared_renderer(size, mode, color_by, backend, y_range):
-    from .render import FrameRenderer
+    from bladeseg.viz.renderer import FrameRenderer
     key = (size, mode, color_by, backend, y_range)
     if key not in _shared:
         for old in _shared.values():
@@ -396,7 +398,7 @@ class NotebookWatcher:
         if get_ipython() is None:
             print(text)
             return
-        from .render import png_bytes
+        from bladeseg.viz.renderer import png_bytes
         import base64
         html = HTML(f"<div><code>{text}</code><br><img src='data:image/png;base64,"
                     f"{base64.b64encode(png_bytes(image)).decode('ascii')}'></div>")
@@ -425,7 +427,7 @@ def snapshot_frames(run_dir, paths=None, *, width=DEFAULT_WIDTH, height=None, mo
     """Frames rendered from a run's snapshots (a generator, one renderer):
     the same framing as the run's frames (y range of the N = 0 snapshot),
     ``color_by="displacement"`` relative to it."""
-    from .render import FrameRenderer
+    from bladeseg.viz.renderer import FrameRenderer
     paths = snapshot_paths(run_dir) if paths is None else [Path(p) for p in paths]
     if not paths:
         return
@@ -462,7 +464,7 @@ def snapshot_frames(run_dir, paths=None, *, width=DEFAULT_WIDTH, height=None, mo
 
 def run_frame_paths(run_dir) -> list[Path]:
     """The run's frame PNGs in order (those its index lists, else all)."""
-    from .movie import frames_from_dir
+    from bladeseg.viz.movie import frames_from_dir
     directory = Path(run_dir) / FRAMES_DIR
     if not directory.is_dir():
         return []
@@ -476,7 +478,7 @@ def write_run_movie(run_dir, out=None, *, fps=20, size=None, source="auto", gif=
     (``"snapshots"``), or frames when it has them (``"auto"``). ``size``:
     (width, height) of the movie (default: the frames' own). Returns
     ``{"source", "frames", "paths"}``."""
-    from .movie import write_movie
+    from bladeseg.viz.movie import write_movie
     run_dir = Path(run_dir)
     out = Path(out) if out is not None else run_dir / "movie.mp4"
     frames = run_frame_paths(run_dir) if source in ("auto", "frames") else []
@@ -510,7 +512,7 @@ def _run_scene(run_dir):
     if not toml.exists():
         return None
     try:
-        from . import scene as S
+        from bladeseg import config as S
         return S.Scene.from_toml(toml)
     except Exception:
         return None

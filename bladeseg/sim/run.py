@@ -129,9 +129,9 @@ from typing import Callable, Iterable, Optional, Sequence, Union
 
 import numpy as np
 
-from . import analysis as A
-from . import kinds as K
-from . import scene as S
+from bladeseg import analysis as A
+from bladeseg import kinds as K
+from bladeseg import config as S
 
 __all__ = [
     "Run", "RunError", "RunInterrupted", "run_scene", "default_out_dir", "read_metrics",
@@ -541,7 +541,7 @@ def default_out_dir(scene: S.Scene) -> Path:
 
 
 def _init_runtime(scene: S.Scene):
-    from . import runtime
+    from bladeseg import runtime
     n = scene.numerics
     try:
         return runtime.init(arch=n.arch, precision=n.precision, threads=n.threads)
@@ -669,7 +669,7 @@ class Run:
         attaches a :class:`bladeseg.frames.FrameWriter` (``options``: its
         width, height, mode, color_by, backend) to ``frame_callbacks``. Done by
         :meth:`create` and :meth:`resume` when the scene sets ``frames_every``."""
-        from .frames import FrameWriter
+        from bladeseg.viz.frames import FrameWriter
         if self.frame_writer is not None:
             self.frame_callbacks.remove(self.frame_writer)
             self.frame_writer.close()
@@ -679,12 +679,12 @@ class Run:
 
     def current_frame(self, **options):
         """The current state as a frame ((H, W, 3) uint8); see :func:`bladeseg.frames.current_frame`."""
-        from .frames import current_frame
+        from bladeseg.viz.frames import current_frame
         return current_frame(self, **options)
 
     def show_frame(self, **options):
         """Show the current frame inline (Jupyter); returns PNG bytes outside IPython."""
-        from .render import show
+        from bladeseg.viz.renderer import show
         return show(self.current_frame(**options))
 
     def finish_outputs(self, movie: Optional[bool] = None):
@@ -697,7 +697,7 @@ class Run:
             self.log(f"could not write ycm.png: {type(err).__name__}: {err}")
         movie = self.make_movie if movie is None else movie
         if movie and self.frame_writer is not None:
-            from .frames import run_frame_paths, write_run_movie
+            from bladeseg.viz.frames import run_frame_paths, write_run_movie
             if run_frame_paths(self.out_dir):
                 t0 = time.perf_counter()
                 result = write_run_movie(self.out_dir, fps=self.movie_fps, source="frames")
@@ -752,7 +752,7 @@ class Run:
         for name in existing:
             (out / name).unlink()
         if overwrite:
-            from .frames import clear_frames
+            from bladeseg.viz.frames import clear_frames
             clear_frames(out)
             for name in _RUN_OUTPUTS:
                 if (out / name).exists():
@@ -762,7 +762,7 @@ class Run:
             for f in snap.glob("pass_*"):
                 f.unlink()
         _init_runtime(scene)
-        from . import prepare
+        from bladeseg.sim import settle as prepare
 
         display = _Display(progress, console)
         scene.to_toml(out / "scene.toml")
@@ -773,7 +773,7 @@ class Run:
             steps = cls.pass_steps(scene)
             stub.log(f"one pass = L_z/v_b = {scene.pass_time:.6g} s = round(L_z/(v_b dt)) = {steps} steps "
                      f"of dt = {scene.dt:.4g} s; {scene.run.passes} passes")
-            from . import runtime
+            from bladeseg import runtime
             rt = runtime.current()
             stub.log(f"backend {rt.arch}, precision {rt.precision}, threads {rt.threads or 'default'}")
             t0 = time.perf_counter()
@@ -852,7 +852,8 @@ class Run:
             raise RunError(f"{toml} differs from the scene the checkpoint was taken with "
                            f"({', '.join(changed)}); restore it, or start a new run")
         _init_runtime(scene)
-        from . import prepare, runtime
+        from bladeseg.sim import settle as prepare
+        from bladeseg import runtime
 
         display = _Display(progress, console)
         rt = runtime.current()
@@ -1013,7 +1014,7 @@ class Run:
     # ------------------------------------------------------------------ checkpoints
     def checkpoint(self):
         """Write checkpoint.npz atomically (only reads the engine)."""
-        from . import runtime
+        from bladeseg import runtime
         rt = runtime.current()
         metrics_path = self.out_dir / "metrics.csv"
         meta = {
@@ -1213,7 +1214,7 @@ def _rollback(out: Path, meta: dict):
                 dropped += 1
         if dropped:
             notes.append(f"removed {dropped} snapshot files after pass {n_done}")
-    from .frames import rollback_frames
+    from bladeseg.viz.frames import rollback_frames
     dropped_frames = rollback_frames(out, int(meta["step"]))
     if dropped_frames:
         notes.append(f"removed {dropped_frames} frames written after the checkpoint (step {int(meta['step'])})")

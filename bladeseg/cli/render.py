@@ -39,7 +39,7 @@ class _UsageError(Exception):
 
 
 def _size(text):
-    from .cli import CliError, parse_size
+    from bladeseg.cli import CliError, parse_size
     try:
         return parse_size(text)
     except CliError as err:
@@ -60,7 +60,7 @@ def render_passes(run_dir, passes=None, *, mode="side", color_by="species", size
     """Render the snapshots of ``passes`` (default all) of a run into
     ``out_dir`` (default ``RUN_DIR/renders``); returns the PNG paths."""
     import imageio.v3 as iio
-    from . import frames as F
+    from bladeseg.viz import frames as F
     run_dir = Path(run_dir)
     available = {int(p.stem[5:]): p for p in F.snapshot_paths(run_dir)}
     if not available:
@@ -102,7 +102,7 @@ def _ranges(numbers) -> str:
 
 
 def cmd_render(argv) -> int:
-    from .render import BACKENDS, COLOR_BY, MODES
+    from bladeseg.viz.renderer import BACKENDS, COLOR_BY, MODES
     p = _Parser(prog="bladeseg render", description="re-render a run's saved snapshots into RUN_DIR/renders")
     p.add_argument("run_dir")
     p.add_argument("--pass", dest="passes", type=int, action="append", metavar="N",
@@ -122,8 +122,8 @@ def cmd_render(argv) -> int:
 
 
 def cmd_movie(argv) -> int:
-    from .render import BACKENDS, COLOR_BY, MODES
-    from . import frames as F
+    from bladeseg.viz.renderer import BACKENDS, COLOR_BY, MODES
+    from bladeseg.viz import frames as F
     p = _Parser(prog="bladeseg movie", description="assemble RUN_DIR/movie.mp4 from the run's frames "
                                                   "(or its snapshots)")
     p.add_argument("run_dir")
@@ -163,13 +163,13 @@ def main(argv=None) -> int:
             return cmd_render(rest)
         if command == "movie":
             return cmd_movie(rest)
-        from . import live
+        from bladeseg.viz import live
         return live.main(rest)
     except _UsageError as err:
         print(f"bladeseg {command}: error: {err}", file=sys.stderr)
         return EXIT_USAGE
     except (FileNotFoundError, ValueError, KeyError) as err:
-        from .cli import _one_line
+        from bladeseg.cli import _one_line
         message = err.args[0] if isinstance(err, KeyError) and err.args else err
         print(f"bladeseg {command}: error: {_one_line(message)}", file=sys.stderr)
         return EXIT_USAGE

@@ -11,11 +11,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from . import kinds as K
-from .contact import ContactModel, stiffness_per_mass
-from .effects import Effects
-from .engine import Engine
-from .particles import Box, ParticleArrays
+from bladeseg import kinds as K
+from bladeseg.contact import ContactModel, stiffness_per_mass
+from bladeseg.effects import Effects
+from bladeseg.engine import Engine
+from bladeseg.particles import Box, ParticleArrays
 
 G = 9.8
 
@@ -191,7 +191,7 @@ def gas(n_side=5, radius=2e-3, restitution=0.8, friction=0.4, seed=1, contact_ti
 
 def _round_off():
     """Relative round-off of the running precision (velocities and forces)."""
-    from . import runtime
+    from bladeseg import runtime
     return 1e-12 if runtime.ensure_init().precision == "f64" else 1e-5
 
 
@@ -217,7 +217,7 @@ def momentum(steps=400, tolerance=None):
 def total_energy(e: Engine) -> float:
     """Kinetic energy at synchronised velocities v_n = v_{n-1/2} + F(x_n) dt / 2
     (symplectic Euler's velocities lag half a step) plus the springs' energy."""
-    from .kernels import forces as kf
+    from bladeseg.kernels import forces as kf
     kf.compute_forces(e.state, e.rows, e.dt)
     f = e.state.force.to_numpy()
     v = e.state.velocity.to_numpy().astype(np.float64)

@@ -58,7 +58,7 @@ def _one_line(message: str) -> str:
 # ---------------------------------------------------------------------------- run / resume
 
 def _load_scene(args):
-    from . import scene as S
+    from bladeseg import config as S
     if args.preset and args.scene:
         raise CliError("give either --preset NAME or a SCENE.toml, not both")
     if args.preset:
@@ -86,7 +86,7 @@ def _load_scene(args):
 
 
 def _start_runtime(numerics):
-    from . import runtime
+    from bladeseg import runtime
     try:
         return runtime.init(arch=numerics.arch, precision=numerics.precision, threads=numerics.threads)
     except (ValueError, RuntimeError) as err:
@@ -94,7 +94,7 @@ def _start_runtime(numerics):
 
 
 def cmd_run(args) -> int:
-    from . import run as R
+    from bladeseg.sim import run as R
     scene = _load_scene(args)
     _start_runtime(scene.numerics)  # before anything builds Taichi fields
     progress = False if args.no_progress else None
@@ -134,8 +134,8 @@ def _frame_options(args):
 
 
 def cmd_resume(args) -> int:
-    from . import run as R
-    from . import scene as S
+    from bladeseg.sim import run as R
+    from bladeseg import config as S
     toml = Path(args.run_dir) / "scene.toml"
     if not toml.exists():
         raise CliError(f"{args.run_dir} is not a bladeseg run directory (no scene.toml)")
@@ -155,7 +155,7 @@ def cmd_resume(args) -> int:
 # ---------------------------------------------------------------------------- presets
 
 def cmd_presets(args) -> int:
-    from . import scene as S
+    from bladeseg import config as S
     rows = []
     for name in S.list_presets():
         scene = S.preset(name)
@@ -198,7 +198,7 @@ def _duration(seconds: float) -> str:
 # ---------------------------------------------------------------------------- fit
 
 def cmd_fit(args) -> int:
-    from . import run as R
+    from bladeseg.sim import run as R
     run_dir = Path(args.run_dir)
     if not (run_dir / "metrics.csv").exists():
         raise CliError(f"{run_dir} has no metrics.csv (not a bladeseg run directory?)")
@@ -212,14 +212,14 @@ def cmd_fit(args) -> int:
 
 
 def _plot_fit(rows, fit, path: Path):
-    from .run import plot_ycm
+    from bladeseg.sim.run import plot_ycm
     plot_ycm(rows, fit, path)
 
 
 # ---------------------------------------------------------------------------- validate / bench / render
 
 def cmd_validate(args) -> int:
-    from . import validate as V
+    from bladeseg.studies import validate as V
     names = args.case or None
     known = getattr(V, "CASES", None)
     if names and known is not None:
@@ -229,7 +229,7 @@ def cmd_validate(args) -> int:
             guess = difflib.get_close_matches(unknown[0], list(known), n=1)
             hint = f"; did you mean {guess[0]!r}?" if guess else ""
             raise CliError(f"unknown validation case {unknown[0]!r}{hint} (cases: {', '.join(known)})")
-    from . import runtime
+    from bladeseg import runtime
     runtime.init(arch=args.arch, precision=args.precision, threads=args.threads)
     checks = V.run_all(names)
     if args.json:
@@ -253,17 +253,17 @@ def _clean(d):
 def cmd_bench(args, rest) -> int:
     if args.what != "engine":
         raise CliError(f"unknown benchmark {args.what!r}; available: engine")
-    from . import bench
+    from bladeseg.studies import bench
     result = bench.main(list(rest))
     return int(result) if isinstance(result, int) else 0
 
 
 def cmd_render(name: str, rest) -> int:
-    if importlib.util.find_spec("bladeseg.render_cli") is None:
+    if importlib.util.find_spec("bladeseg.cli.render") is None:
         print(f"bladeseg {name}: rendering is not installed in this version of bladeseg "
-              f"(no bladeseg.render_cli module)", file=sys.stderr)
+              f"(no bladeseg.cli.render module)", file=sys.stderr)
         return EXIT_USAGE
-    module = importlib.import_module("bladeseg.render_cli")
+    module = importlib.import_module("bladeseg.cli.render")
     result = module.main([name, *rest])
     return int(result) if isinstance(result, int) else 0
 
@@ -382,12 +382,12 @@ def _main(argv) -> int:
                 raise CliError("name a benchmark: bladeseg bench engine [options]")
             return cmd_bench(argparse.Namespace(what=rest[0]), rest[1:])
         if command == "study":
-            from . import study
+            from bladeseg.studies import accuracy as study
             return int(study.main(rest) or 0)
         return cmd_render(command, rest)
     args = parser.parse_args(argv)
     if args.version:
-        from . import __version__
+        from bladeseg import __version__
         print(__version__)
         return 0
     if args.command is None:

@@ -14,14 +14,14 @@ from dataclasses import dataclass
 import numpy as np
 import taichi as ti
 
-from . import kinds as K
-from . import runtime
-from .contact import ContactModel
-from .effects import Effects
-from .particles import Box, ParticleArrays
-from .kernels import forces as kf
-from .kernels import integrate as ki
-from .kernels import neighbor as kn
+from bladeseg import kinds as K
+from bladeseg import runtime
+from bladeseg.contact import ContactModel
+from bladeseg.effects import Effects
+from bladeseg.particles import Box, ParticleArrays
+from bladeseg.kernels import forces as kf
+from bladeseg.kernels import integrate as ki
+from bladeseg.kernels import neighbor as kn
 
 
 class InvalidStateError(RuntimeError):

@@ -18,12 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import kinds as K
-from . import scene as S
-from .contact import ContactModel
-from .effects import Effects
-from .engine import Engine
-from .particles import ParticleArrays
+from bladeseg import kinds as K
+from bladeseg import config as S
+from bladeseg.contact import ContactModel
+from bladeseg.effects import Effects
+from bladeseg.engine import Engine
+from bladeseg.particles import ParticleArrays
 
 
 def cache_dir() -> Path:

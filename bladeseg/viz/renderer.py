@@ -66,9 +66,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import kinds as K
-from .particles import Box
-from .render_fallback import rasterise_spheres
+from bladeseg import kinds as K
+from bladeseg.particles import Box
+from bladeseg.viz.raster import rasterise_spheres
 
 # --- look -------------------------------------------------------------------
 
@@ -443,7 +443,7 @@ class GGUIBackend:
 
     def __init__(self, width, height):
         global _exit_hook_registered
-        from . import runtime
+        from bladeseg import runtime
         runtime.ensure_init()
         import taichi as ti
         self._ti = ti

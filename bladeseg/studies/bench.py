@@ -31,14 +31,14 @@ SETTLE = ["preparation.start=rest", "preparation.max_settle_time=0.8", "preparat
 def bench_scene(name: str, overrides=()):
     """The benchmark scene; ``overrides`` ("key=value", as ``bladeseg run --set``)
     resize it, e.g. ``domain.width_over_dL=12`` for twice the particles."""
-    from . import scene as S
+    from bladeseg import config as S
     return S.preset("h5.7-r2.5").with_overrides(SCENES[name] + SETTLE + ["name=bench-" + name] + list(overrides))
 
 
 def worker(a):
-    from . import runtime
+    from bladeseg import runtime
     runtime.init(arch=a.arch, precision=a.precision, threads=a.threads)
-    from . import prepare
+    from bladeseg.sim import settle as prepare
     sc = bench_scene(a.scene, a.set or ())
     settle_scene = sc.with_overrides(["numerics.precision=f64"])
     engine, report = prepare.settled_engine(settle_scene, log=None)
@@ -47,13 +47,13 @@ def worker(a):
         return
     if a.effects_off:
         # the same settled bed, with the named effects compiled out
-        from .effects import Effects
+        from bladeseg.effects import Effects
         off = set(a.effects_off.split(","))
         eff = Effects(**{k: (k not in off) for k in Effects.names()})
         p = engine.particles()
         engine.close()
-        from .engine import Engine
-        from . import scene as S
+        from bladeseg.engine import Engine
+        from bladeseg import config as S
         engine = Engine(p, S.build_box(sc), prepare.contact_model(sc), dt=sc.dt, effects=eff,
                         density=sc.bed.density, blade_velocity=(0, 0, sc.blade.speed),
                         gravity=(0, -9.8, 0), skin=sc.numerics.skin, kinematic_speed=sc.blade.speed)
@@ -82,7 +82,7 @@ def find_lammps_bench() -> Path | None:
 
 
 def _run_worker(args_list):
-    cmd = [sys.executable, "-m", "bladeseg.bench", "worker"] + args_list
+    cmd = [sys.executable, "-m", "bladeseg.studies.bench", "worker"] + args_list
     out = subprocess.run(cmd, capture_output=True, text=True)
     if out.returncode != 0:
         raise RuntimeError(f"bench worker failed ({' '.join(args_list)}):\n{out.stderr[-3000:]}")

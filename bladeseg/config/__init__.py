@@ -40,8 +40,8 @@ from typing import Callable, Iterable, Mapping, Optional, Union
 
 import numpy as np
 
-from . import kinds as K
-from .particles import Box, ParticleArrays
+from bladeseg import kinds as K
+from bladeseg.particles import Box, ParticleArrays
 
 if sys.version_info >= (3, 11):
     import tomllib

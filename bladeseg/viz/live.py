@@ -65,8 +65,8 @@ def display_problem() -> str | None:
 
 
 def _parse(argv):
-    from .cli import CliError, parse_size
-    from .render import COLOR_BY
+    from bladeseg.cli import CliError, parse_size
+    from bladeseg.viz.renderer import COLOR_BY
 
     class P(argparse.ArgumentParser):
         def error(self, message):
@@ -101,7 +101,7 @@ def _parse(argv):
 
 def _scene(args):
     """The scene named on the command line, resolved as ``bladeseg run`` does."""
-    from .cli import CliError, _load_scene
+    from bladeseg.cli import CliError, _load_scene
     try:
         return _load_scene(args)
     except CliError as err:
@@ -122,8 +122,8 @@ class LiveViewer:
 
     def __init__(self, engine, scene, width=960, height=None, color_by="species", steps_per_frame=None,
                  screenshot=None):
-        from . import frames as F
-        from .render import FrameRenderer
+        from bladeseg.viz import frames as F
+        from bladeseg.viz.renderer import FrameRenderer
         self.engine, self.scene = engine, scene
         p = engine.particles()
         self.reference_y = p.position[:, 1].copy()
@@ -145,7 +145,7 @@ class LiveViewer:
     # -------------------------------------------------------------- window
     def open(self):
         import taichi as ti
-        from .render import _taichi_log_level
+        from bladeseg.viz.renderer import _taichi_log_level
         problem = display_problem()
         if problem:
             raise ViewerError(problem)
@@ -161,7 +161,7 @@ class LiveViewer:
 
     def close(self):
         if self.window is not None:
-            from .render import _inside_scratch_dir
+            from bladeseg.viz.renderer import _inside_scratch_dir
             window, self.window = self.window, None
             with _inside_scratch_dir():      # ImGui writes imgui.ini on destroy
                 window.destroy()
@@ -211,7 +211,7 @@ class LiveViewer:
         self.travel += self.speed * self.steps_per_frame * self.scene.dt
 
     def render(self) -> np.ndarray:
-        from . import frames as F
+        from bladeseg.viz import frames as F
         p = self.engine.particles()
         label = f"{self.scene.name}   v_b = {self.speed:.3g} m/s" + ("   PAUSED" if self.paused else "")
         overlays = F.overlays_for(p, self.scene, time_s=self.engine.time, step=self.engine.step_count, label=label)
@@ -258,7 +258,8 @@ def main(argv=None) -> int:
         if problem:
             raise ViewerError(problem)
         scene = _scene(args)
-        from . import prepare, runtime
+        from bladeseg.sim import settle as prepare
+        from bladeseg import runtime
         n = scene.numerics
         try:
             runtime.init(arch=n.arch, precision=n.precision, threads=n.threads)
@@ -285,7 +286,7 @@ def main(argv=None) -> int:
         print(f"bladeseg view: error: {err}", file=sys.stderr)
         return EXIT_USAGE
     except ValueError as err:   # scene validation, unknown presets and keys
-        from .cli import _one_line
+        from bladeseg.cli import _one_line
         print(f"bladeseg view: error: {_one_line(err)}", file=sys.stderr)
         return EXIT_USAGE
 

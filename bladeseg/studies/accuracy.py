@@ -6,16 +6,16 @@ is a real run (:meth:`bladeseg.run.Run.create` then ``run()``) in its own
 directory, and each is reported as accuracy against the reference and against
 analytic results versus wall time::
 
-    python -m bladeseg.study --quick                       # tiny scene, seconds
-    python -m bladeseg.study --knobs tc_over_dt,precision  # demo scene, minutes
-    python -m bladeseg.study --values tc_over_dt=100,50,25 --passes 5 --seeds 3
+    python -m bladeseg.studies.accuracy --quick                       # tiny scene, seconds
+    python -m bladeseg.studies.accuracy --knobs tc_over_dt,precision  # demo scene, minutes
+    python -m bladeseg.studies.accuracy --values tc_over_dt=100,50,25 --passes 5 --seeds 3
 
 Knobs (:data:`KNOBS`; the first value of each list is the reference's)
 ----------------------------------------------------------------------
 ``tc_over_dt``      ``numerics.tc_over_dt``, steps per contact time
 ``contact_time``    ``contact.contact_time`` t_c, stiffer first, then softer
 ``precision``       ``numerics.precision`` f64, then f32 (run in a subprocess,
-                    ``python -m bladeseg.study worker``, because one process
+                    ``python -m bladeseg.studies.accuracy worker``, because one process
                     holds one precision)
 ``width``           ``domain.width_over_dL`` L_x / d_L, wide first
 ``normal_clamp``    ``contact.normal_clamp`` False (the study's model), True
@@ -112,7 +112,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from . import scene as S
+from bladeseg import config as S
 
 __all__ = ["Knob", "KNOBS", "STATISTICS", "CSV_COLUMNS", "StudyResult", "accuracy_study",
            "measure_run", "impact_accuracy", "run_variant", "write_outputs", "plot_accuracy",
@@ -181,7 +181,7 @@ def _impact(model, dt, onto_wall: bool):
     """(duration / t_c, restitution) of :func:`bladeseg.validate.measure_impact`,
     run long enough for the softest contact (a wall sphere's own mass in m_eff
     lengthens it)."""
-    from .validate import measure_impact
+    from bladeseg.studies.validate import measure_impact
     return measure_impact(model, dt, onto_wall=onto_wall, periods=8.0)
 
 
@@ -193,8 +193,8 @@ def impact_accuracy(scene: S.Scene) -> dict:
     scene's epsilon and t_c, for a bed-bed and a bed-wall impact with the
     scene's contact model and time step (in the running precision; memoised
     per process)."""
-    from . import runtime
-    from .contact import ContactModel
+    from bladeseg import runtime
+    from bladeseg.contact import ContactModel
     c = scene.contact
     key = (c.contact_time, c.restitution, c.normal_clamp, c.kinematic_mass, scene.dt,
            runtime.ensure_init().precision)
@@ -220,7 +220,7 @@ def measure_run(run_dir, scene: Optional[S.Scene] = None) -> dict:
     """The statistics of one finished run directory (see the module docstring),
     read from its metrics.csv, profiles.npz and checkpoint; ``profile`` (the
     last pass's c_L per slab, a list) is included for comparison."""
-    from .run import read_metrics, read_profiles
+    from bladeseg.sim.run import read_metrics, read_profiles
     run_dir = Path(run_dir)
     scene = scene or S.Scene.from_toml(run_dir / "scene.toml")
     rows = read_metrics(run_dir)
@@ -233,7 +233,7 @@ def measure_run(run_dir, scene: Optional[S.Scene] = None) -> dict:
     timed = N >= (2 if N.max() >= 2 else 1)
     after = N >= 1
     rise = float(np.sum(N[after] * (Y[after] - Y[0])) / np.sum(N[after] ** 2)) if after.any() else math.nan
-    from .run import Run
+    from bladeseg.sim.run import Run
     steps = Run.pass_steps(scene)
     wall_per_pass = float(np.mean(wall[timed])) if timed.any() else math.nan
     overlaps = np.array([r["max_overlap_over_d_small"] for r in rows], dtype=float)
@@ -266,7 +266,7 @@ def _scene_for(base: S.Scene, settings: dict, seed: int, label: str, passes: int
 
 
 def _run_here(scene: S.Scene, out: Path) -> dict:
-    from .run import Run
+    from bladeseg.sim.run import Run
     t0 = time.perf_counter()
     run = Run.create(scene, out, overwrite=True, progress=False, console=False, frames=False)
     try:
@@ -283,9 +283,9 @@ def _run_here(scene: S.Scene, out: Path) -> dict:
 def run_variant(scene: S.Scene, out, threads: Optional[int] = None) -> dict:
     """Run ``scene`` into ``out`` and measure it: in this process when the
     running Taichi runtime has the scene's precision (started if none runs),
-    else in a subprocess (``python -m bladeseg.study worker``) with the same
+    else in a subprocess (``python -m bladeseg.studies.accuracy worker``) with the same
     arch and ``threads``, which prints the statistics as JSON."""
-    from . import runtime
+    from bladeseg import runtime
     out = Path(out)
     rt = runtime.current()
     if rt is None:
@@ -296,7 +296,7 @@ def run_variant(scene: S.Scene, out, threads: Optional[int] = None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     toml = out / "study-scene.toml"
     scene.to_toml(toml)
-    cmd = [sys.executable, "-m", "bladeseg.study", "worker", str(toml), str(out)]
+    cmd = [sys.executable, "-m", "bladeseg.studies.accuracy", "worker", str(toml), str(out)]
     threads = rt.threads if threads is None else threads
     if threads:
         cmd += ["--threads", str(threads)]
@@ -308,14 +308,14 @@ def run_variant(scene: S.Scene, out, threads: Optional[int] = None) -> dict:
 
 
 def _worker(argv: Sequence[str]) -> int:
-    ap = argparse.ArgumentParser(prog="python -m bladeseg.study worker",
+    ap = argparse.ArgumentParser(prog="python -m bladeseg.studies.accuracy worker",
                                  description="run one study variant in this process, print its statistics as JSON")
     ap.add_argument("scene", help="scene TOML")
     ap.add_argument("out", help="run directory")
     ap.add_argument("--threads", type=int, default=None)
     a = ap.parse_args(argv)
     scene = S.Scene.from_toml(a.scene)
-    from . import runtime
+    from bladeseg import runtime
     runtime.init(arch=scene.numerics.arch, precision=scene.numerics.precision, threads=a.threads)
     stats = _run_here(scene, Path(a.out))
     sys.stdout.write(json.dumps(stats) + "\n")
@@ -406,7 +406,7 @@ def accuracy_study(base=None, knobs: Optional[Sequence[str]] = None, *, quick: b
     (default 3, quick 2); ``seeds``: reference seeds (>= 2); ``threads``: CPU
     threads of a runtime started here and of f32 subprocesses (default: those
     of the running runtime)."""
-    from . import runtime
+    from bladeseg import runtime
     t_start = time.perf_counter()
     if seeds < 2:
         raise ValueError("the reference needs at least 2 seeds for its noise floor")
@@ -688,7 +688,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         k, v = item.split("=", 1)
         values[k.strip()] = [_parse_value(x) for x in v.split(",") if x.strip()]
     knobs = [k.strip() for k in a.knobs.split(",") if k.strip()] if a.knobs else None
-    from . import runtime
+    from bladeseg import runtime
     if runtime.current() is None:
         runtime.init(arch=a.arch, precision="f64", threads=a.threads)
     try:
