@@ -16,8 +16,7 @@ from dataclasses import dataclass
 
 import taichi as ti
 
-ARCHES = ("cpu", "cuda", "vulkan", "metal", "gpu")
-PRECISIONS = ("f32", "f64")
+from bladeseg.backends import ARCHES, PRECISIONS
 POSITION_DTYPE = ti.f64
 
 
