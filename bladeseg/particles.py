@@ -10,26 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bladeseg import kinds as K
-
-
-@dataclass
-class Box:
-    """Periodic in x (spanwise) and z (streamwise), bounded in y: 0 <= y <= ly."""
-    lx: float
-    ly: float
-    lz: float
-
-    def __post_init__(self):
-        for name in ("lx", "ly", "lz"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"box {name} must be a positive length, got {v!r}")
-
-    def minimum_image(self, d: np.ndarray) -> np.ndarray:
-        d = np.array(d, dtype=np.float64, copy=True)
-        d[..., 0] -= self.lx * np.round(d[..., 0] / self.lx)
-        d[..., 2] -= self.lz * np.round(d[..., 2] / self.lz)
-        return d
+from bladeseg.space import Box  # noqa: F401  (re-exported: snapshots and scenes pair particles with their box)
 
 
 @dataclass

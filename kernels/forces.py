@@ -19,7 +19,7 @@ from bladeseg.kinds import FIRST_KINEMATIC
 
 from .contact import (effective_mass, normal_force, rotate_history,
                       surface_relative_velocity, tangential_force)
-from .neighbor import minimum_image
+from .space import minimum_image
 
 TANGENTIAL_RATIO = 2.0 / 7.0
 

@@ -15,7 +15,7 @@ import taichi as ti
 from bladeseg.kinds import FIRST_KINEMATIC, WALL
 
 from .forces import partner_share, sum_pair_forces
-from .neighbor import minimum_image
+from .space import minimum_image, wrap_periodic
 
 NEEDS_REBUILD = 1
 INVALID_STATE = 2
@@ -27,18 +27,6 @@ def is_finite(x):
     fast math, under which ``x == x`` may be folded to True."""
     bits = ti.bit_cast(ti.cast(x, ti.f64), ti.u64)
     return ((bits >> 52) & 0x7FF) != 0x7FF
-
-
-@ti.func
-def wrap_periodic(p, lx, lz):
-    p[0] -= lx * ti.floor(p[0] / lx)
-    p[2] -= lz * ti.floor(p[2] / lz)
-    # floor can land exactly on L for tiny negative values
-    if p[0] >= lx:
-        p[0] -= lx
-    if p[2] >= lz:
-        p[2] -= lz
-    return p
 
 
 @ti.func

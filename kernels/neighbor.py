@@ -27,16 +27,7 @@ import taichi as ti
 
 from bladeseg.kinds import FIRST_KINEMATIC
 
-
-@ti.func
-def minimum_image(d, s: ti.template()):
-    """Nearest periodic image in x and z (multiplying by stored inverse
-    lengths: a division per coordinate would be the costliest step of a pair)."""
-    box = s.box[None]
-    inv = s.inv_box[None]
-    d[0] -= box[0] * ti.round(d[0] * inv[0])
-    d[2] -= box[2] * ti.round(d[2] * inv[2])
-    return d
+from .space import minimum_image
 
 
 @ti.func
