@@ -5,10 +5,11 @@ Kinematic particles (wall, blade) are placed from the step count,
 ``anchor + velocity * t``, never by accumulating increments, so the blade's
 position carries no drift in any precision.
 
-The kernel returns a status word for the host: bit 0 asks for a neighbour
-rebuild (some particle moved more than half the skin since the last one),
-bit 1 flags an invalid state (NaN/inf, or a particle outside 0 <= y <= ly);
-``s.bad_index`` then names the lowest such particle.
+The kernel returns a status word for the host, the bits of
+:class:`bladeseg.kernels.status.StepStatus`: ``NEEDS_REBUILD`` (some particle
+moved more than half the skin since the last rebuild), ``INVALID_STATE``
+(NaN/inf, or a particle outside 0 <= y <= ly; ``s.bad_index`` then names the
+lowest such particle).
 """
 import taichi as ti
 
@@ -16,9 +17,7 @@ from bladeseg.kinds import FIRST_KINEMATIC, WALL
 
 from .forces import partner_share, sum_pair_forces
 from .space import minimum_image, wrap_periodic
-
-NEEDS_REBUILD = 1
-INVALID_STATE = 2
+from .status import INVALID_STATE, NEEDS_REBUILD
 
 
 @ti.func

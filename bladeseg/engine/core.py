@@ -12,173 +12,19 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import taichi as ti
 
 from bladeseg import kinds as K
 from bladeseg import runtime
 from bladeseg.contact import ContactModel
 from bladeseg.effects import Effects
-from bladeseg.particles import Box, ParticleArrays
+from bladeseg.engine.fields import CellGrid, NeighborRows, ParticleState, as_field_dtype
+from bladeseg.errors import CapacityError, InvalidStateError
+from bladeseg.particles import ParticleArrays
+from bladeseg.space import Box
 from bladeseg.kernels import forces as kf
 from bladeseg.kernels import integrate as ki
 from bladeseg.kernels import neighbor as kn
-
-
-class InvalidStateError(RuntimeError):
-    """The state became unusable (NaN, or a particle left the domain in y)."""
-
-
-class CapacityError(RuntimeError):
-    """A capacity could not be grown within its limit."""
-
-
-def _place(fb, shape, *fs):
-    axes = ti.i if isinstance(shape, int) else ti.ij
-    for f in fs:
-        fb.dense(axes, shape).place(f)
-
-
-@ti.data_oriented
-class ParticleState:
-    """Per-particle Taichi fields. Optional fields exist only with their effect."""
-
-    def __init__(self, n: int, real, effects: Effects, box: Box, contact: ContactModel):
-        self.n = int(n)
-        self.real = real
-        self.friction = effects.friction
-        self.rotation = effects.rotation
-        self.gravity = effects.gravity
-        self.kinematic = effects.kinematic
-        self.clamp = bool(contact.normal_clamp)
-        self.kinematic_infinite = contact.kinematic_mass == "infinite"
-        self.lx, self.ly, self.lz = float(box.lx), float(box.ly), float(box.lz)
-        vec = ti.types.vector(3, real)
-        vec64 = ti.types.vector(3, ti.f64)
-        fb = ti.FieldsBuilder()
-        self.position = ti.field(vec64)
-        self.velocity = ti.field(vec)
-        self.force = ti.field(vec)
-        self.radius = ti.field(real)
-        self.mass = ti.field(real)
-        self.inv_mass = ti.field(real)
-        self.kind = ti.field(ti.i32)
-        self.tag = ti.field(ti.i32)
-        # kinematic motion x = anchor + prescribed_velocity * t, in f64 whatever the
-        # precision, so the blade's position is exact to round-off of f64
-        self.anchor = ti.field(vec64)
-        self.prescribed_velocity = ti.field(vec64)
-        per_particle = [self.position, self.velocity, self.force, self.radius, self.mass,
-                        self.inv_mass, self.kind, self.tag, self.anchor, self.prescribed_velocity]
-        if self.rotation:
-            self.angular_velocity = ti.field(vec)
-            self.torque = ti.field(vec)
-            self.inv_inertia = ti.field(real)
-            per_particle += [self.angular_velocity, self.torque, self.inv_inertia]
-        _place(fb, self.n, *per_particle)
-        permuted = [self.position, self.velocity, self.radius, self.mass, self.inv_mass,
-                    self.kind, self.tag, self.anchor, self.prescribed_velocity]
-        if self.rotation:
-            permuted += [self.angular_velocity, self.inv_inertia]
-        scratch = [_like(f) for f in permuted]
-        _place(fb, self.n, *scratch)
-        self.permuted = list(zip(permuted, scratch))
-        self.kn_per_mass = ti.field(real)
-        self.gamma_n = ti.field(real)
-        self.mu = ti.field(real)
-        _place(fb, (K.N_KINDS, K.N_KINDS), self.kn_per_mass, self.gamma_n, self.mu)
-        self.status = ti.field(ti.i32)
-        self.bad_index = ti.field(ti.i32)
-        # box lengths as f64 data, not kernel constants: a Python float inlined
-        # into a kernel takes the default (possibly f32) precision
-        self.box = ti.Vector.field(3, ti.f64)
-        self.inv_box = ti.Vector.field(3, ti.f64)
-        fb.place(self.status, self.bad_index, self.box, self.inv_box)
-        self._tree = fb.finalize()
-        self.box[None] = [self.lx, self.ly, self.lz]
-        self.inv_box[None] = [1.0 / self.lx, 1.0 / self.ly, 1.0 / self.lz]
-
-    def destroy(self):
-        self._tree.destroy()
-
-
-def _as_field_dtype(f, a):
-    """A saved array cast to the field's dtype, so a state saved in one
-    precision loads into the other."""
-    return np.ascontiguousarray(np.asarray(a), dtype=ti.lang.util.to_numpy_type(f.dtype))
-
-
-def _like(f):
-    if isinstance(f, ti.MatrixField):
-        return ti.Vector.field(f.n, f.dtype)
-    return ti.field(f.dtype)
-
-
-@ti.data_oriented
-class CellGrid:
-    """Cells at least one cutoff wide; each periodic direction needs >= 2."""
-
-    def __init__(self, n: int, box: Box, cutoff: float):
-        self.ncx = int(math.floor(box.lx / cutoff))
-        self.ncz = int(math.floor(box.lz / cutoff))
-        # floor, not ceil: a cell shorter than the cutoff would hide partners two cells away
-        self.ncy = max(1, int(math.floor(box.ly / cutoff)))
-        for name, count, length in (("x", self.ncx, box.lx), ("z", self.ncz, box.lz)):
-            if count < 2:
-                raise ValueError(
-                    f"the periodic {name} length {length:.4g} m is shorter than two neighbour "
-                    f"cutoffs (2 x {cutoff:.4g} m = largest diameter + skin): a particle would meet "
-                    f"several images of a partner; make the domain at least {2 * cutoff:.4g} m")
-        self.cell_size_x = box.lx / self.ncx
-        self.cell_size_y = box.ly / self.ncy
-        self.cell_size_z = box.lz / self.ncz
-        # with exactly two cells the -1 and +1 neighbours are the same cell
-        self.ox_lo, self.ox_hi = (-1, 1) if self.ncx >= 3 else (0, 1)
-        self.oz_lo, self.oz_hi = (-1, 1) if self.ncz >= 3 else (0, 1)
-        ncell = self.ncx * self.ncy * self.ncz
-        fb = ti.FieldsBuilder()
-        self.cell_count, self.cell_start, self.fill = ti.field(ti.i32), ti.field(ti.i32), ti.field(ti.i32)
-        _place(fb, ncell, self.cell_count, self.cell_start, self.fill)
-        self.cell_of, self.perm = ti.field(ti.i32), ti.field(ti.i32)
-        _place(fb, int(n), self.cell_of, self.perm)
-        self.inv_cell_size = ti.Vector.field(3, ti.f64)
-        fb.place(self.inv_cell_size)
-        self._tree = fb.finalize()
-        self.inv_cell_size[None] = [self.ncx / box.lx, self.ncy / box.ly, self.ncz / box.lz]
-
-    def destroy(self):
-        self._tree.destroy()
-
-
-@ti.data_oriented
-class NeighborRows:
-    """Verlet rows with an explicit capacity (partners per particle)."""
-
-    def __init__(self, n: int, capacity: int, real, friction: bool, rotation: bool):
-        self.capacity = int(capacity)
-        if n * self.capacity >= 2 ** 31:
-            raise CapacityError(f"{n} particles x {capacity} partners overflows 32-bit row slots")
-        fb = ti.FieldsBuilder()
-        self.count, self.old_count = ti.field(ti.i32), ti.field(ti.i32)
-        self.reverse_count, self.index_of_tag = ti.field(ti.i32), ti.field(ti.i32)
-        self.reference = ti.Vector.field(3, ti.f64)
-        _place(fb, int(n), self.count, self.old_count, self.reverse_count, self.index_of_tag, self.reference)
-        self.index, self.old_tag, self.reverse_slot = ti.field(ti.i32), ti.field(ti.i32), ti.field(ti.i32)
-        self.pair_force = ti.Vector.field(3, real)
-        rows = [self.index, self.old_tag, self.reverse_slot, self.pair_force]
-        if rotation:
-            self.pair_torque = ti.Vector.field(3, real)
-            rows.append(self.pair_torque)
-        if friction:
-            self.history = ti.Vector.field(3, real)
-            self.old_history = ti.Vector.field(3, real)
-            rows += [self.history, self.old_history]
-        _place(fb, (int(n), self.capacity), *rows)
-        self.needed, self.lost = ti.field(ti.i32), ti.field(ti.i32)
-        fb.place(self.needed, self.lost)
-        self._tree = fb.finalize()
-
-    def destroy(self):
-        self._tree.destroy()
+from bladeseg.kernels.status import StepStatus
 
 
 @dataclass
@@ -405,7 +251,7 @@ class Engine:
             self.step_count += 1
             self.stats.steps += 1
             if status:
-                if status & ki.INVALID_STATE:
+                if StepStatus(status) & StepStatus.INVALID_STATE:
                     self._raise_invalid()
                 self.rebuild()
 
@@ -471,10 +317,10 @@ class Engine:
             key = "state." + self._field_name(src)
             if key not in d:
                 raise ValueError(f"state lacks {key} (saved with other effects?)")
-            src.from_numpy(_as_field_dtype(src, d[key]))
+            src.from_numpy(as_field_dtype(src, d[key]))
         for name in ["count", "index", "reference"] + (["history"] if self.effects.friction else []):
             f = getattr(r, name)
-            f.from_numpy(_as_field_dtype(f, d["rows." + name]))
+            f.from_numpy(as_field_dtype(f, d["rows." + name]))
         r.needed[None] = 0
         kn.build_reverse(s, r)
         self.step_count = int(d["step"])
