@@ -1,34 +1,28 @@
-"""Contact parameters of the linear spring-dashpot model (spec section 2).
+"""The engine-side contact model of the linear spring-dashpot law (spec section 2).
 
-Host-side (numpy) counterparts of the kernels' laws: coefficients from a
-contact time and a restitution coefficient, and the per kind-pair tables the
-kernels read. Parameters are keyed by particle kind pair, HOOMD-style::
+The configuration is the scene's :class:`bladeseg.config.ContactSpec`; this
+module holds what the kernels read: the per kind-pair coefficient tables,
+keyed HOOMD-style::
 
     model = ContactModel(contact_time=5e-4, restitution=0.8, friction=0.4)
     model.friction_of["large", "wall"] = 0.5
+
+Its inputs, and every entry of its tables, are checked by the declarations of
+``ContactSpec`` (:func:`bladeseg.config.params.check_value`), so a value the
+scene refuses is refused here with the same message. From a scene, build it
+with :func:`bladeseg.build.engine_inputs.engine_inputs`.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from bladeseg import kinds as K
+from bladeseg.config.params import check_value
+from bladeseg.config.sections import TANGENTIAL_RATIO, ContactSpec, damping_rate, stiffness_per_mass
 
-TANGENTIAL_RATIO = 2.0 / 7.0  # k_t / k_n and gamma_t / gamma_n, as in the study
-
-
-def damping_rate(contact_time: float, restitution: float) -> float:
-    """gamma_n = -ln(epsilon) / t_c  [1/s]."""
-    return -math.log(restitution) / contact_time
-
-
-def stiffness_per_mass(contact_time: float, restitution: float) -> float:
-    """k_n / m_eff = (pi / t_c)^2 + gamma_n^2  [1/s^2]: every pair then has the
-    same contact duration t_c and restitution epsilon whatever its masses."""
-    g = damping_rate(contact_time, restitution)
-    return (math.pi / contact_time) ** 2 + g * g
+__all__ = ["ContactModel", "PairTable", "TANGENTIAL_RATIO", "damping_rate", "stiffness_per_mass"]
 
 
 class PairTable:
@@ -46,8 +40,18 @@ class PairTable:
         return float(self.values[a, b])
 
 
+def check_contact_input(name: str, value, key: str = "") -> None:
+    """Raise ``ValueError`` if ``value`` fails the declared check of
+    ``ContactSpec.<name>``; ``key`` names it in the message (default ``name``)."""
+    message = check_value(ContactSpec, name, value, key or name)
+    if message:
+        raise ValueError(message)
+
+
 @dataclass
 class ContactModel:
+    """Contact coefficients for every kind pair; the scalar arguments are the
+    defaults of all pairs (meanings and units: :class:`~bladeseg.config.ContactSpec`)."""
     contact_time: float = 0.5e-3
     restitution: float = 0.8
     friction: float = 0.4
@@ -58,10 +62,8 @@ class ContactModel:
     restitution_of: PairTable = field(init=False)
 
     def __post_init__(self):
-        validate_contact(self.contact_time, self.restitution, self.friction)
-        if self.kinematic_mass not in ("infinite", "sphere"):
-            raise ValueError("kinematic_mass must be 'infinite' or 'sphere', "
-                             f"got {self.kinematic_mass!r}")
+        for name in ("contact_time", "restitution", "friction", "normal_clamp", "kinematic_mass"):
+            check_contact_input(name, getattr(self, name))
         self.friction_of = PairTable(self.friction)
         self.contact_time_of = PairTable(self.contact_time)
         self.restitution_of = PairTable(self.restitution)
@@ -71,20 +73,12 @@ class ContactModel:
         tc, eps, mu = self.contact_time_of.values, self.restitution_of.values, self.friction_of.values
         for a in range(K.N_KINDS):
             for b in range(K.N_KINDS):
-                validate_contact(tc[a, b], eps[a, b], mu[a, b],
-                                 where=f" for the pair ({K.NAMES[a]}, {K.NAMES[b]})")
+                pair = f" for the pair ({K.NAMES[a]}, {K.NAMES[b]})"
+                for name, table in (("contact_time", tc), ("restitution", eps), ("friction", mu)):
+                    check_contact_input(name, float(table[a, b]), name + pair)
         gamma = -np.log(eps) / tc
         return (np.pi / tc) ** 2 + gamma ** 2, gamma, mu.copy()
 
     @property
     def shortest_contact_time(self) -> float:
         return float(self.contact_time_of.values.min())
-
-
-def validate_contact(contact_time, restitution, friction, where=""):
-    if not (np.isfinite(contact_time) and contact_time > 0):
-        raise ValueError(f"contact_time t_c must be a positive number of seconds{where}, got {contact_time!r}")
-    if not (np.isfinite(restitution) and 0 < restitution <= 1):
-        raise ValueError(f"restitution epsilon must be in (0, 1]{where}, got {restitution!r}")
-    if not (np.isfinite(friction) and friction >= 0):
-        raise ValueError(f"friction coefficient mu must be >= 0{where}, got {friction!r}")

@@ -20,6 +20,7 @@ import numpy as np
 
 from bladeseg import kinds as K
 from bladeseg import config as S
+from bladeseg.build.engine_inputs import engine_inputs
 from bladeseg.contact import ContactModel
 from bladeseg.effects import Effects
 from bladeseg.engine import Engine
@@ -32,26 +33,22 @@ def cache_dir() -> Path:
 
 
 def contact_model(scene: S.Scene) -> ContactModel:
-    c = scene.contact
-    return ContactModel(c.contact_time, c.restitution, c.friction, c.normal_clamp, c.kinematic_mass)
+    """The scene's contact model (:func:`bladeseg.build.engine_inputs.engine_inputs`)."""
+    return engine_inputs(scene).contact
 
 
 def effects_of(scene: S.Scene) -> Effects:
-    e = scene.effects
-    return Effects(gravity=e.gravity, friction=e.friction, rotation=e.rotation,
-                   kinematic=scene.has_wall or scene.has_blade)
+    """The scene's effects (:func:`bladeseg.build.engine_inputs.engine_inputs`)."""
+    return engine_inputs(scene).effects
 
 
 def make_engine(scene: S.Scene, particles: ParticleArrays | None = None, state: dict | None = None,
                 blade_moving: bool = False) -> Engine:
     """An engine for the scene; with ``state`` it continues exactly from it."""
     particles = particles if particles is not None else S.build_particles(scene)
-    box = S.build_box(scene)
-    v_b = (0.0, 0.0, scene.blade.speed if blade_moving else 0.0)
-    return Engine(particles, box, contact_model(scene), dt=scene.dt, effects=effects_of(scene),
-                  density=scene.bed.density, blade_velocity=v_b,
-                  gravity=(0.0, -scene.gravity, 0.0), skin=scene.numerics.skin,
-                  kinematic_speed=scene.blade.speed if scene.has_blade else 0.0, state=state)
+    inputs = engine_inputs(scene)
+    return Engine(particles, S.build_box(scene), inputs.contact, state=state,
+                  **inputs.engine_kwargs(blade_moving))
 
 
 @dataclass

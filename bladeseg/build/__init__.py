@@ -1,0 +1,153 @@
+"""From a scene to its initial state: the bed particles on the insertion
+grid (:mod:`bladeseg.build.bed`), the bottom wall (:mod:`bladeseg.build.wall`)
+and the blade (:mod:`bladeseg.build.blade`), the box, the particle counts and
+the key under which a settled bed is cached.
+
+Everything here is deterministic from ``scene.seed`` and needs numpy only.
+The scene description (:mod:`bladeseg.config`) uses these layouts for its
+derived quantities and checks, so this package never imports it; the engine
+inputs (contact model, effects) come from :mod:`bladeseg.build.engine_inputs`.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from bladeseg import kinds as K
+from bladeseg.build.bed import BedGrid, bed_grid, bed_particles
+from bladeseg.build.blade import BladeLayout, blade_layout
+from bladeseg.build.wall import WallLattice, wall_lattice
+from bladeseg.particles import ParticleArrays
+from bladeseg.space import Box
+
+if TYPE_CHECKING:  # annotations only: the scene description imports this package
+    from bladeseg.config.scene import Scene
+
+__all__ = [
+    "BUILDER_VERSION", "ParticleCounts", "WallLattice", "BladeLayout", "BedGrid",
+    "wall_lattice", "blade_layout", "bed_grid", "bed_particles",
+    "estimate_counts", "estimate_cost", "build_particles", "build_box", "settle_cache_key",
+]
+
+BUILDER_VERSION = 2
+"""Bumped whenever the placement algorithm changes, so cached settled beds
+built by an older builder are not reused."""
+
+
+@dataclass(frozen=True)
+class ParticleCounts:
+    """Particles of each kind in a built scene."""
+    large: int
+    small: int
+    wall: int
+    blade: int
+
+    @property
+    def bed(self) -> int:
+        return self.large + self.small
+
+    @property
+    def total(self) -> int:
+        return self.large + self.small + self.wall + self.blade
+
+    def as_dict(self) -> dict:
+        return {"large": self.large, "small": self.small, "wall": self.wall,
+                "blade": self.blade, "bed": self.bed, "total": self.total}
+
+
+def estimate_counts(scene: "Scene") -> ParticleCounts:
+    """Particle counts of :func:`build_particles` (exact, without building)."""
+    return ParticleCounts(
+        large=scene.n_large, small=scene.n_small,
+        wall=wall_lattice(scene).count if scene.has_wall else 0,
+        blade=blade_layout(scene).count if scene.has_blade else 0)
+
+
+def estimate_cost(scene: "Scene") -> int:
+    """Particle-steps per pass: all particles (kinematic included, the engine
+    visits them) times ``steps_per_pass``. Wall time is roughly proportional."""
+    return estimate_counts(scene).total * scene.steps_per_pass
+
+
+def build_particles(scene: "Scene") -> ParticleArrays:
+    """The initial state: bed particles on the insertion grid (first, in grid
+    order), then the wall spheres, then the blade spheres; all at rest.
+
+    Deterministic from ``scene.seed``. ``meta`` holds the counts (``n_large``,
+    ``n_small``, ``n_bed``, ``n_wall``, ``n_blade``), lengths [m] (``h``, ``h_b``,
+    ``wall_top``, ``blade_top``, ``blade_z0``, ``L_x``, ``L_z``, ``ly``), the
+    lattice and grid layouts and the ``settle_cache_key``."""
+    scene.validate()
+    parts = [bed_particles(scene)]
+    lattice = wall_lattice(scene)
+    layout = blade_layout(scene)
+    if scene.has_wall:
+        pos = lattice.positions()
+        parts.append(ParticleArrays(pos, np.full(len(pos), 0.5 * lattice.diameter),
+                                    np.full(len(pos), K.WALL, np.int32)))
+    if scene.has_blade:
+        pos = layout.positions()
+        parts.append(ParticleArrays(pos, np.full(len(pos), 0.5 * layout.diameter),
+                                    np.full(len(pos), K.BLADE, np.int32)))
+    particles = ParticleArrays.concatenate(parts)
+    counts = estimate_counts(scene)
+    grid = bed_grid(scene)
+    particles.meta = {
+        "scene": scene.name, "seed": scene.seed,
+        "n_large": counts.large, "n_small": counts.small, "n_bed": counts.bed,
+        "n_wall": counts.wall, "n_blade": counts.blade, "n_total": counts.total,
+        "h": scene.h, "h_b": scene.h_b, "wall_top": scene.wall_top, "blade_top": scene.blade_top,
+        "blade_z0": scene.blade_z0, "L_x": scene.L_x, "L_z": scene.L_z, "ly": scene.ly,
+        "wall_lattice": lattice.lattice, "wall_nx": lattice.nx, "wall_nz": lattice.nz,
+        "wall_ax": lattice.ax, "wall_az": lattice.az,
+        "blade_nx": layout.nx, "blade_ny": layout.ny, "blade_sx": layout.sx,
+        "grid_shape": [grid.nx, grid.layers, grid.nz], "grid_cell": [grid.sx, grid.sy, grid.sz],
+        "grid_small_block": grid.small_block,
+        "grid_top": grid.top, "settle_cache_key": settle_cache_key(scene),
+    }
+    return particles
+
+
+def build_box(scene: "Scene") -> Box:
+    """The simulation box: periodic ``L_x`` by ``L_z``, height ``Scene.ly``."""
+    return Box(scene.L_x, scene.ly, scene.L_z)
+
+
+def settle_cache_key(scene: "Scene") -> str:
+    """SHA-256 hex digest of exactly what shapes a settled bed, so runs that
+    differ only in what happens after settling share one settled state.
+
+    Included: ``seed``; all of ``bed`` (with the effective polydispersity, 0 when
+    that effect is off), ``domain``, ``wall`` and ``contact``; whether the blade
+    exists and, if so, ``blade.height_ratio`` and ``blade.diameter`` (it stands
+    in the bed while it settles); ``dt`` and ``numerics.precision``; the
+    ``effects`` gravity, friction, rotation and wall; the ``preparation`` fields
+    of its start mode (``blade_start_time`` for "time"; ``rest_kinetic_energy``
+    and ``max_settle_time`` for "rest"); and the builder's version.
+    Left out: ``name``, ``blade.speed``, ``numerics`` arch/threads/skin, ``run``."""
+    bed = dataclasses.asdict(scene.bed)
+    bed["polydispersity"] = scene.polydispersity_effective
+    effects = dataclasses.asdict(scene.effects)
+    for folded in ("blade", "polydispersity"):  # folded into blade.enabled and bed above
+        effects.pop(folded)
+    prep = scene.preparation
+    preparation = ({"start": "time", "blade_start_time": prep.blade_start_time} if prep.start == "time"
+                   else {"start": prep.start, "rest_kinetic_energy": prep.rest_kinetic_energy,
+                         "max_settle_time": prep.max_settle_time})
+    blade = {"enabled": scene.has_blade}
+    if scene.has_blade:
+        blade.update(height_ratio=scene.blade.height_ratio, diameter=scene.blade.diameter)
+    shaping = {
+        "builder_version": BUILDER_VERSION, "seed": scene.seed, "bed": bed,
+        "domain": dataclasses.asdict(scene.domain), "wall": dataclasses.asdict(scene.wall),
+        "blade": blade, "contact": dataclasses.asdict(scene.contact),
+        "numerics": {"dt": scene.dt, "precision": scene.numerics.precision},
+        "effects": effects, "preparation": preparation,
+    }
+    text = json.dumps(shaping, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()

@@ -1,0 +1,58 @@
+"""The one conversion from a scene to what the engine takes.
+
+:func:`engine_inputs` turns the scene's sections (the configuration) into the
+engine-side objects: the kind-pair contact tables
+(:class:`~bladeseg.contact.ContactModel`), the compile-time physics switches
+(:class:`~bladeseg.effects.Effects`), the gravity vector, the time step, the
+density, the skin and the blade's speed. Every engine made from a scene (the
+run, the settling, the benchmark) goes through it, so they agree.
+
+Not imported by :mod:`bladeseg.build` itself: the contact model reuses the
+scene's declared checks, and the scene description imports the builder.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from bladeseg.contact import ContactModel
+from bladeseg.effects import Effects
+
+if TYPE_CHECKING:
+    from bladeseg.config.scene import Scene
+
+
+@dataclass(frozen=True)
+class EngineInputs:
+    """What :class:`bladeseg.engine.Engine` takes from a scene, besides the
+    particles and the box."""
+    contact: ContactModel
+    effects: Effects
+    dt: float                                 # [s]
+    density: float                            # particle material density [kg/m^3]
+    gravity: tuple[float, float, float]       # [m/s^2], along -y
+    skin: float                               # Verlet skin [m]
+    blade_speed: float                        # v_b [m/s] along +z, once the blade moves
+    kinematic_speed: float                    # fastest kinematic sphere [m/s] (0 without a blade)
+
+    def engine_kwargs(self, blade_moving: bool = False) -> dict:
+        """Keyword arguments of ``Engine(particles, box, contact, **kwargs)``;
+        the blade stands still while the bed settles (``blade_moving=False``)."""
+        return dict(dt=self.dt, effects=self.effects, density=self.density,
+                    blade_velocity=(0.0, 0.0, self.blade_speed if blade_moving else 0.0),
+                    gravity=self.gravity, skin=self.skin, kinematic_speed=self.kinematic_speed)
+
+
+def engine_inputs(scene: "Scene") -> EngineInputs:
+    """The engine inputs of ``scene``: contact coefficients from ``contact``,
+    effects from ``effects`` (``kinematic`` on when a wall or a blade is
+    built), ``dt = t_c / numerics.tc_over_dt``, gravity ``(0, -g, 0)`` (0
+    with the effect off), ``numerics.skin`` and ``blade.speed``."""
+    c, e = scene.contact, scene.effects
+    contact = ContactModel(c.contact_time, c.restitution, c.friction, c.normal_clamp, c.kinematic_mass)
+    effects = Effects(gravity=e.gravity, friction=e.friction, rotation=e.rotation,
+                      kinematic=scene.has_wall or scene.has_blade)
+    return EngineInputs(contact=contact, effects=effects, dt=scene.dt, density=scene.bed.density,
+                        gravity=(0.0, -scene.gravity, 0.0), skin=scene.numerics.skin,
+                        blade_speed=scene.blade.speed,
+                        kinematic_speed=scene.blade.speed if scene.has_blade else 0.0)

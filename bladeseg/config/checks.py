@@ -1,0 +1,141 @@
+"""Validation of a scene: one loop over the declared parameter checks
+(:mod:`bladeseg.config.params`), then the checks across fields (the species
+sizes, the blade in the bed, the box against the neighbour cutoff, the
+lattices against the smallest particle). Every message starts with the dotted
+key to change."""
+from __future__ import annotations
+
+import typing
+from typing import TYPE_CHECKING
+
+from bladeseg.build import bed_grid, blade_layout, wall_lattice
+from bladeseg.config.params import declared_fields, type_error, value_error
+from bladeseg.config.sections import SECTIONS
+
+if TYPE_CHECKING:  # annotations only: Scene.validate calls this module
+    from bladeseg.config.scene import Scene
+
+MIN_LENGTH_OVER_H = 5.0
+"""Below this L_z/h the disturbed zone ahead of the blade may reach the one
+behind it through the periodic boundary (the study uses 9.5 h and 6.5 h)."""
+REL_TOL = 1e-9
+"""The spec's relative floating-point slack for "exactly at the limit" inputs."""
+
+
+def declared_values(scene: "Scene"):
+    """``(class, field, dotted key, value)`` of every declared parameter of the
+    scene: the top-level ones (``name``, ``seed``), then section by section."""
+    for f in declared_fields(type(scene)):
+        yield type(scene), f, f.name, getattr(scene, f.name)
+    for section, cls in SECTIONS.items():
+        spec = getattr(scene, section)
+        for f in declared_fields(cls):
+            yield cls, f, f"{section}.{f.name}", getattr(spec, f.name)
+
+
+def field_errors(scene: "Scene") -> list[str]:
+    """Per-field checks, as declared: first every type (finite for floats);
+    if those pass, every declared check and the size order of the species."""
+    errors: list[str] = []
+    for section, cls in SECTIONS.items():
+        spec = getattr(scene, section)
+        if not isinstance(spec, cls):
+            errors.append(f"{section} must be a {cls.__name__}, got {type(spec).__name__}")
+    if errors:
+        return errors
+    hints = {}
+    for cls, f, key, value in declared_values(scene):
+        hint = hints.setdefault(cls, typing.get_type_hints(cls))[f.name]
+        message = type_error(key, value, hint)
+        if message:
+            errors.append(message)
+    if errors:
+        return errors
+    for _, f, key, value in declared_values(scene):
+        message = value_error(f, key, value)
+        if message:
+            errors.append(message)
+    b = scene.bed
+    if b.d_large > 0 and b.d_small > b.d_large:
+        errors.append(f"bed.d_small ({b.d_small!r} m) must not exceed bed.d_large ({b.d_large!r} m); "
+                      f"the species are named by size, swap them and use 1 - large_fraction")
+    return errors
+
+
+def consistency_errors(scene: "Scene") -> tuple[list[str], list[str]]:
+    """Checks across fields: the blade in the bed, the box against the cutoff,
+    the lattices against the particles. Returns (errors, warnings)."""
+    errors: list[str] = []
+    notes: list[str] = []
+    mm = 1e3
+
+    if scene.has_blade:
+        if scene.h_b >= scene.h * (1.0 - REL_TOL):
+            errors.append(
+                f"blade.height_ratio = {scene.blade.height_ratio:g} gives h_b = {scene.h_b * mm:.2f} mm, not "
+                f"below the bed depth h = {scene.h * mm:.2f} mm; the blade must be under the surface: "
+                f"use blade.height_ratio > 1")
+        if scene.h_b < scene.blade.diameter * (1.0 - REL_TOL):
+            errors.append(
+                f"blade.height_ratio = {scene.blade.height_ratio:g} gives h_b = {scene.h_b * mm:.3f} mm, lower "
+                f"than one blade sphere (blade.diameter = {scene.blade.diameter * mm:.2f} mm): the blade "
+                f"would sit inside the wall layer. Use blade.height_ratio <= "
+                f"{scene.h / scene.blade.diameter:.3g}")
+
+    if scene.L_x < scene.min_width * (1.0 - REL_TOL):
+        errors.append(
+            f"domain.width_over_dL = {scene.domain.width_over_dL:g} gives L_x = {scene.L_x * mm:.2f} mm, "
+            f"narrower than the two neighbour cells the engine needs, 2 x (largest diameter "
+            f"{scene.largest_diameter * mm:.2f} mm + numerics.skin {scene.numerics.skin * mm:.2f} mm) = "
+            f"{scene.min_width * mm:.2f} mm. Use domain.width_over_dL >= "
+            f"{scene.min_width / scene.bed.d_large:.4g}")
+    if scene.L_z < scene.min_width * (1.0 - REL_TOL):
+        errors.append(
+            f"domain.length_over_h = {scene.domain.length_over_h:g} gives L_z = {scene.L_z * mm:.2f} mm, "
+            f"shorter than two neighbour cells ({scene.min_width * mm:.2f} mm)")
+    elif bed_grid(scene).span_z < bed_grid(scene).cell_min:
+        errors.append(
+            f"domain.length_over_h = {scene.domain.length_over_h:g}: L_z = {scene.L_z * mm:.2f} mm leaves no "
+            f"room beside the blade for one insertion cell ({bed_grid(scene).cell_min * mm:.2f} mm)")
+    elif scene.domain.length_over_h < MIN_LENGTH_OVER_H:
+        notes.append(
+            f"domain.length_over_h = {scene.domain.length_over_h:g} is short: below L_z = "
+            f"{MIN_LENGTH_OVER_H:g} h the disturbed zone ahead of the blade may meet the one behind it "
+            f"through the periodic boundary (the study uses 9.5 h, and 6.5 h for the deepest bed)")
+
+    d_min = scene.d_min
+    if scene.has_wall:
+        lattice = wall_lattice(scene)
+        if lattice.hole_radius >= 0.5 * d_min:
+            errors.append(
+                f"wall.diameter = {scene.wall.diameter * mm:.2f} mm: the {scene.wall.lattice} wall lattice "
+                f"has holes a sphere of radius {lattice.hole_radius * mm:.2f} mm passes through, and the "
+                f"smallest bed sphere has radius {0.5 * d_min * mm:.2f} mm; use a smaller wall.diameter "
+                f"or the triangular lattice")
+    if scene.has_blade:
+        layout = blade_layout(scene)
+        if layout.hole_radius >= 0.5 * d_min:
+            errors.append(
+                f"blade.diameter = {scene.blade.diameter * mm:.2f} mm: the blade's holes let spheres of "
+                f"radius {layout.hole_radius * mm:.2f} mm through, the smallest bed sphere has radius "
+                f"{0.5 * d_min * mm:.2f} mm; use a smaller blade.diameter")
+
+    p = scene.preparation
+    if p.start == "time" and p.blade_start_time < scene.rest_check_after:
+        notes.append(
+            f"preparation.blade_start_time = {p.blade_start_time:g} s is less than twice the free-fall time "
+            f"of the initial grid ({scene.rest_check_after:.2f} s): the blade would start in a bed that "
+            f"has not settled")
+    if p.start == "rest" and p.max_settle_time < scene.rest_check_after:
+        notes.append(
+            f"preparation.max_settle_time = {p.max_settle_time:g} s is less than twice the free-fall time "
+            f"of the initial grid ({scene.rest_check_after:.2f} s): the bed cannot be at rest by then")
+    return errors, notes
+
+
+def error_text(scene: "Scene", errors: list[str]) -> str:
+    """The text of the ``ValueError`` listing ``errors``."""
+    head = f"scene {scene.name!r} is not valid:" if len(errors) > 1 else f"scene {scene.name!r}: "
+    if len(errors) == 1:
+        return head + errors[0]
+    return head + "".join(f"\n  - {e}" for e in errors)

@@ -1,0 +1,124 @@
+"""Named scenes: the study's twelve cases, the README's demo and a tiny scene
+for tests (:func:`preset`, :func:`list_presets`)."""
+from __future__ import annotations
+
+import difflib
+from typing import Callable
+
+from bladeseg.config.scene import Scene
+from bladeseg.config.sections import (
+    BedSpec, BladeSpec, ContactSpec, DomainSpec, NumericsSpec, PreparationSpec, RunSpec)
+
+STUDY_CASES: dict[float, tuple[tuple[float, ...], float]] = {
+    5.7: ((2.5, 5.0, 8.0, 10.0), 9.5),
+    11.0: ((2.5, 4.0, 5.0, 10.0), 9.5),
+    16.3: ((2.5, 4.0, 5.0, 10.0), 6.5),
+}
+"""The study's twelve cases: h/d_L -> (h/h_b values, L_z/h)."""
+
+
+def study_case(depth_over_dL: float, height_ratio: float, length_over_h: float) -> Callable[[], Scene]:
+    """The maker of the study's case ``h<depth>-r<ratio>`` at its settings."""
+    name = f"h{depth_over_dL:g}-r{height_ratio:g}"
+
+    def make() -> Scene:
+        return Scene(name=name,
+                     bed=BedSpec(depth_over_dL=depth_over_dL),
+                     domain=DomainSpec(length_over_h=length_over_h),
+                     blade=BladeSpec(height_ratio=height_ratio))
+
+    make.__name__ = name
+    make.__doc__ = (f"The study's case h = {depth_over_dL:g} d_L, h/h_b = {height_ratio:g}, "
+                    f"L_z = {length_over_h:g} h, at its settings (L_x = 6 d_L, t_c = 0.5 ms, "
+                    f"epsilon = 0.8, mu = 0.4, dt = t_c/50, v_b = 0.1 m/s, blade starts at 3 s).")
+    return make
+
+
+def demo() -> Scene:
+    """Reduced scene for the README: clear segregation within minutes on 2 cores.
+
+    Shallow bed h = 5.7 d_L with a tall blade (h/h_b = 2.5), the study's fastest
+    segregating case. What each change from the study trades:
+
+    * L_x = 3 d_L (study 6 d_L): half the particles; with only three large
+      diameters across, profiles are noisier and spanwise structure is cut off.
+    * L_z = 5 h (study 9.5 h): about half the particles and steps per pass; the
+      disturbed zones ahead of and behind the blade come closer through the
+      periodic boundary (5 h is the validation's warning threshold).
+    * t_c = 2 ms (study 0.5 ms): 4x longer steps; contacts 16x softer, so
+      overlaps grow: about 9 % of d_S in the settled bed and 20-35 % of d_S
+      at the blade's collisions (measured max overlap 0.36 mm at rest,
+      0.7-1.4 mm per pass), and collisions last longer, which changes the
+      dense-flow rheology; treat the demo as an illustration, not a result.
+    * dt = t_c/25 (study t_c/50): 2x fewer steps; coarser resolution of each
+      collision (restitution and duration less exact).
+    * v_b = 0.4 m/s (study 0.1 m/s): 4x fewer steps per pass; a more inertial
+      flow (v_b/sqrt(g h) = 0.6 instead of 0.15): the bump and the per-pass
+      mixing differ, and tau (in passes) is expected to shrink as 1/v_b.
+    * Blade starts once the bed is at rest (start = "rest"), not at 3 s.
+    * Verlet skin 1.2 mm (study scenes 0.4 mm): with the longer step, particles
+      the fast blade throws cross a 0.4 mm skin in a few steps; the wider skin
+      halves the wall time per pass (measured: 1000 steps in 2.0 s at
+      0.4 mm, 1.0 s at 1.2 mm, 1.1 s at 1.6 mm). The skin changes no physics.
+    Together about 230x fewer particle-steps per pass than ``h5.7-r2.5``.
+
+    Frames are on (``run.frames_every = 0.1`` s: 172 side-view frames over the
+    30 passes of 0.57 s), so the run directory ends with ``movie.mp4``.
+    """
+    return Scene(name="demo",
+                 bed=BedSpec(depth_over_dL=5.7),
+                 domain=DomainSpec(width_over_dL=3.0, length_over_h=5.0),
+                 blade=BladeSpec(height_ratio=2.5, speed=0.4),
+                 contact=ContactSpec(contact_time=2e-3),
+                 numerics=NumericsSpec(tc_over_dt=25.0, skin=1.2e-3),
+                 preparation=PreparationSpec(start="rest", max_settle_time=2.0),
+                 run=RunSpec(passes=30, checkpoint_every_passes=5, frames_every=0.1))
+
+
+def tiny() -> Scene:
+    """A few hundred particles, for tests and smoke runs; not for science.
+
+    h = 2 d_L (two large diameters deep), L_x at the two-cell minimum
+    (2.3 d_L), L_z = 5 h, soft contacts t_c = 4 ms at dt = t_c/20 and a blade
+    at 0.4 m/s: about a thousand steps per pass."""
+    return Scene(name="tiny",
+                 bed=BedSpec(depth_over_dL=2.0),
+                 domain=DomainSpec(width_over_dL=2.3, length_over_h=5.0, headroom=0.01),
+                 blade=BladeSpec(height_ratio=2.5, speed=0.4),
+                 contact=ContactSpec(contact_time=4e-3),
+                 numerics=NumericsSpec(tc_over_dt=20.0),
+                 preparation=PreparationSpec(start="time", blade_start_time=0.6, max_settle_time=1.0),
+                 run=RunSpec(passes=2, checkpoint_every_passes=1, checkpoint_every_minutes=0.0))
+
+
+PRESETS: dict[str, Callable[[], Scene]] = {}
+"""Preset name -> function making the scene (its docstring describes it)."""
+for _depth, (_ratios, _length) in STUDY_CASES.items():
+    for _ratio in _ratios:
+        _make = study_case(_depth, _ratio, _length)
+        PRESETS[_make.__name__] = _make
+PRESETS["demo"] = demo
+PRESETS["tiny"] = tiny
+del _depth, _ratios, _length, _ratio, _make
+
+
+def list_presets() -> list[str]:
+    """Preset names: the study's twelve cases (by depth, then h/h_b), demo, tiny."""
+    return list(PRESETS)
+
+
+def preset(name: str) -> Scene:
+    """The named preset scene (validated)."""
+    try:
+        make = PRESETS[name]
+    except KeyError:
+        guess = difflib.get_close_matches(name, PRESETS, n=1, cutoff=0.4)
+        hint = f"; did you mean {guess[0]!r}?" if guess else ""
+        raise ValueError(f"unknown preset {name!r}{hint} (one of {', '.join(PRESETS)})") from None
+    return make().validate()
+
+
+def preset_description(name: str) -> str:
+    """First line of the preset's docstring."""
+    preset(name)  # same error for an unknown name
+    return (PRESETS[name].__doc__ or "").strip().splitlines()[0]

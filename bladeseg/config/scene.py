@@ -1,0 +1,311 @@
+"""The :class:`Scene`: one simulation, fully described, and the quantities
+that follow from its parameters (computed here only, so the engine, the
+analysis and the command line agree on them)."""
+from __future__ import annotations
+
+import math
+import re
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Mapping, Union
+
+from bladeseg.build import bed_grid, estimate_cost, estimate_counts
+from bladeseg.build.layout import round_half_up
+from bladeseg.config import checks, tomlio
+from bladeseg.config.params import Check, at_least, param, section
+from bladeseg.config.sections import (
+    GRAVITY, BedSpec, BladeSpec, ContactSpec, DomainSpec, EffectsSpec, NumericsSpec, PreparationSpec,
+    RunSpec, WallSpec)
+
+NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]*$")
+"""What a scene name may be: usable as a folder name."""
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One simulation, fully described. The defaults are the study's reference
+    case ``h5.7-r2.5`` (h = 5.7 d_L, h/h_b = 2.5, L_x = 6 d_L, L_z = 9.5 h,
+    t_c = 0.5 ms, dt = t_c/50).
+
+    ``name`` must be usable as a folder name (letters, digits, ``. _ + -``);
+    ``seed`` (a non-negative integer) fixes every random draw of the builder.
+    """
+    name: str = param("scene", "-", "scene name, used as the run folder name", Check(
+        lambda v: bool(NAME_PATTERN.match(v)),
+        "{key} must be usable as a folder name (letters, digits, '.', '_', '+', '-'; "
+        "starting with a letter or digit), got {value!r}"))
+    seed: int = param(0, "-", "fixes every random draw of the builder", at_least(0, "a non-negative integer"))
+    bed: BedSpec = section(BedSpec)
+    domain: DomainSpec = section(DomainSpec)
+    wall: WallSpec = section(WallSpec)
+    blade: BladeSpec = section(BladeSpec)
+    contact: ContactSpec = section(ContactSpec)
+    numerics: NumericsSpec = section(NumericsSpec)
+    effects: EffectsSpec = section(EffectsSpec)
+    preparation: PreparationSpec = section(PreparationSpec)
+    run: RunSpec = section(RunSpec)
+
+    # ---- geometry [m] ----
+    @property
+    def h(self) -> float:
+        """Target bed depth [m] (the settled depth is measured, not imposed)."""
+        return self.bed.depth_over_dL * self.bed.d_large
+
+    @property
+    def h_b(self) -> float:
+        """Blade height [m], from the wall top to the top of the blade."""
+        return self.h / self.blade.height_ratio
+
+    @property
+    def L_x(self) -> float:
+        """Spanwise period [m]."""
+        return self.domain.width_over_dL * self.bed.d_large
+
+    @property
+    def L_z(self) -> float:
+        """Streamwise period [m]; one blade pass travels this far."""
+        return self.domain.length_over_h * self.h
+
+    @property
+    def wall_top(self) -> float:
+        """Height of the top of the wall spheres [m], the origin of all heights.
+        Defined even with the wall effect off (the engine's floor, if any, belongs there)."""
+        return self.wall.diameter
+
+    @property
+    def blade_top(self) -> float:
+        """Height of the top of the blade's top sphere [m]: ``wall_top + h_b``."""
+        return self.wall_top + self.h_b
+
+    @property
+    def blade_z0(self) -> float:
+        """Streamwise centre of the blade at rest [m]: half a blade sphere, so the
+        blade occupies ``0 <= z <= blade.diameter``: it stands "at z = 0"."""
+        return 0.5 * self.blade.diameter
+
+    @property
+    def has_wall(self) -> bool:
+        """Whether the bottom wall is built (``effects.wall``)."""
+        return bool(self.effects.wall)
+
+    @property
+    def has_blade(self) -> bool:
+        """The blade exists only if both ``blade.enabled`` and ``effects.blade``."""
+        return bool(self.blade.enabled and self.effects.blade)
+
+    @property
+    def gravity(self) -> float:
+        """Gravitational acceleration magnitude [m/s^2] (0 with the effect off)."""
+        return GRAVITY if self.effects.gravity else 0.0
+
+    # ---- sizes ----
+    @property
+    def polydispersity_effective(self) -> float:
+        """The half-width p actually used (0 with the polydispersity effect off)."""
+        return self.bed.polydispersity if self.effects.polydispersity else 0.0
+
+    @property
+    def d_mean(self) -> float:
+        """Mean diameter ``c_L d_L + (1 - c_L) d_S`` [m] (6 mm in the study),
+        used in the inertial scaling and the rest criterion."""
+        c = self.bed.large_fraction
+        return c * self.bed.d_large + (1.0 - c) * self.bed.d_small
+
+    @property
+    def d_max(self) -> float:
+        """Largest bed diameter that can be drawn [m]."""
+        return (1.0 + self.polydispersity_effective) * self.bed.d_large
+
+    @property
+    def d_min(self) -> float:
+        """Smallest bed diameter that can be drawn [m]."""
+        return (1.0 - self.polydispersity_effective) * self.bed.d_small
+
+    @property
+    def largest_diameter(self) -> float:
+        """Largest diameter of any sphere in the scene [m] (bed, wall, blade)."""
+        d = self.d_max
+        if self.has_wall:
+            d = max(d, self.wall.diameter)
+        if self.has_blade:
+            d = max(d, self.blade.diameter)
+        return d
+
+    @property
+    def cutoff(self) -> float:
+        """Neighbour-search cutoff [m]: the largest contact distance plus the skin."""
+        return self.largest_diameter + self.numerics.skin
+
+    @property
+    def min_width(self) -> float:
+        """Narrowest legal ``L_x`` [m]: the engine needs two cells of ``cutoff``."""
+        return 2.0 * self.cutoff
+
+    # ---- bed volume and counts ----
+    def sphere_mass(self, diameter: float) -> float:
+        """Mass [kg] of one sphere of ``diameter`` [m] at the bed density."""
+        return self.bed.density * math.pi / 6.0 * diameter ** 3
+
+    def mean_cube(self, d: float) -> float:
+        """E[D^3] [m^3] for D uniform in [(1-p) d, (1+p) d]: d^3 (1 + p^2)."""
+        p = self.polydispersity_effective
+        return d ** 3 * (1.0 + p * p)
+
+    @property
+    def mean_volume_large(self) -> float:
+        """Mean volume of one large particle [m^3], ``pi/6 E[d^3]``."""
+        return math.pi / 6.0 * self.mean_cube(self.bed.d_large)
+
+    @property
+    def mean_volume_small(self) -> float:
+        """Mean volume of one small particle [m^3]."""
+        return math.pi / 6.0 * self.mean_cube(self.bed.d_small)
+
+    @property
+    def bed_solid_volume(self) -> float:
+        """Target solid volume of the bed ``phi L_x L_z h`` [m^3]."""
+        return self.bed.packing_fraction * self.L_x * self.L_z * self.h
+
+    @property
+    def n_large(self) -> int:
+        """Exact number of large particles: ``c_L V / E[V_L]``, rounded half up."""
+        return round_half_up(self.bed.large_fraction * self.bed_solid_volume / self.mean_volume_large)
+
+    @property
+    def n_small(self) -> int:
+        """Exact number of small particles: ``(1 - c_L) V / E[V_S]``, rounded half up."""
+        return round_half_up((1.0 - self.bed.large_fraction) * self.bed_solid_volume
+                              / self.mean_volume_small)
+
+    @property
+    def n_bed(self) -> int:
+        """Number of bed particles, large and small."""
+        return self.n_large + self.n_small
+
+    @property
+    def mean_particle_mass(self) -> float:
+        """Mean mass of a bed particle [kg]."""
+        n = self.n_bed
+        if n == 0:
+            return 0.0
+        volume = self.n_large * self.mean_volume_large + self.n_small * self.mean_volume_small
+        return self.bed.density * volume / n
+
+    # ---- time ----
+    @property
+    def dt(self) -> float:
+        """Time step [s]: ``t_c / tc_over_dt``."""
+        return self.contact.contact_time / self.numerics.tc_over_dt
+
+    @property
+    def pass_time(self) -> float:
+        """Duration of one blade pass [s]: ``L_z / v_b``."""
+        return self.L_z / self.blade.speed
+
+    @property
+    def steps_per_pass(self) -> int:
+        """Time steps per blade pass: ``L_z / (v_b dt)`` rounded to the nearest
+        integer, at least 1. The one definition: runs advance by exactly this
+        many steps per pass, so the recorded metrics depend on it."""
+        return max(1, int(round(self.L_z / (self.blade.speed * self.dt))))
+
+    @property
+    def ly(self) -> float:
+        """Box height [m]: ``headroom`` above the highest sphere of the initial
+        state (the top of the top grid layer, the blade top or the wall top)."""
+        top = max(bed_grid(self).top, self.blade_top if self.has_blade else 0.0,
+                  self.wall_top if self.has_wall else 0.0)
+        return top + self.domain.headroom
+
+    @property
+    def free_fall_time(self) -> float:
+        """Time [s] for the top of the initial grid to fall freely to the wall top
+        (0 without gravity)."""
+        g = self.gravity
+        if g <= 0.0:
+            return 0.0
+        return math.sqrt(2.0 * max(bed_grid(self).top - self.wall_top, 0.0) / g)
+
+    @property
+    def rest_check_after(self) -> float:
+        """Earliest time [s] at which the rest criterion is checked: twice the
+        free-fall time, so the motionless grid at t = 0 is not mistaken for rest."""
+        return 2.0 * self.free_fall_time
+
+    @property
+    def rest_kinetic_energy_joules(self) -> float:
+        """The rest threshold as kinetic energy per bed particle [J]."""
+        return self.preparation.rest_kinetic_energy * self.mean_particle_mass * GRAVITY * self.d_mean
+
+    @property
+    def inertial_scaling(self) -> float:
+        """``sqrt(g h^5) / (v_b h_b d_mean)`` (dimensionless), the study's
+        inverse-inertial-number scale for the number of passes tau."""
+        return math.sqrt(GRAVITY * self.h ** 5) / (self.blade.speed * self.h_b * self.d_mean)
+
+    # ---- validation ----
+    def validate(self) -> "Scene":
+        """Check the scene; raise ``ValueError`` listing every problem (each
+        message starts with the dotted key to change), warn (``UserWarning``)
+        about legal but doubtful choices. Returns ``self``."""
+        errors = checks.field_errors(self)
+        if errors:
+            raise ValueError(checks.error_text(self, errors))
+        errors, notes = checks.consistency_errors(self)
+        if errors:
+            raise ValueError(checks.error_text(self, errors))
+        for note in notes:
+            warnings.warn(f"scene {self.name!r}: {note}", UserWarning, stacklevel=2)
+        return self
+
+    # ---- dict / TOML ----
+    def to_dict(self) -> dict:
+        """Nested plain dict (TOML layout); unset optional fields are left out."""
+        return tomlio.scene_to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping, validate: bool = True) -> "Scene":
+        """Scene from a nested dict; missing keys take the defaults (the study's
+        reference case). Unknown keys and wrong types raise ``ValueError``."""
+        scene = tomlio.scene_from_dict(cls, data)
+        return scene.validate() if validate else scene
+
+    def to_toml_string(self) -> str:
+        """The resolved scene as TOML text (every field; unset ones as comments)."""
+        return tomlio.scene_toml_text(self)
+
+    def to_toml(self, path: Union[str, Path]) -> Path:
+        """Write the resolved scene to ``path`` as TOML; returns the path."""
+        path = Path(path)
+        path.write_text(self.to_toml_string(), encoding="utf-8")
+        return path
+
+    @classmethod
+    def from_toml_string(cls, text: str, validate: bool = True) -> "Scene":
+        """Read a scene from TOML text (layout of :meth:`to_toml`)."""
+        return cls.from_dict(tomlio.parse_toml(text), validate=validate)
+
+    @classmethod
+    def from_toml(cls, path: Union[str, Path], validate: bool = True) -> "Scene":
+        """Read a scene from a TOML file (layout of :meth:`to_toml`)."""
+        return cls.from_dict(tomlio.read_toml_file(path), validate=validate)
+
+    def with_overrides(self, assignments: Union[Iterable[str], Mapping[str, object]]) -> "Scene":
+        """A new scene with ``key=value`` overrides applied (the CLI's ``--set``).
+
+        Keys are dotted (``blade.height_ratio``, ``seed``); values are parsed as
+        TOML scalars (``5``, ``2.5e-3``, ``true``, ``"f32"``); a value that is
+        not valid TOML is taken as a bare string (``numerics.precision=f32``),
+        and ``none`` unsets an optional field. A mapping of key to value (already
+        parsed) is accepted too. The result is validated."""
+        return Scene.from_dict(tomlio.overridden_dict(self, assignments))
+
+    def summary(self) -> str:
+        """One line: geometry, counts, time step and cost."""
+        c = estimate_counts(self)
+        return (f"{self.name}: h={self.h * 1e3:.1f} mm (h/d_L={self.bed.depth_over_dL:g}), "
+                f"h/h_b={self.blade.height_ratio:g}, L_x={self.L_x * 1e3:.1f} mm, L_z={self.L_z * 1e3:.1f} mm; "
+                f"{c.large} large + {c.small} small + {c.wall} wall + {c.blade} blade = {c.total}; "
+                f"dt={self.dt:.3g} s, {self.steps_per_pass} steps/pass, "
+                f"{estimate_cost(self):.3g} particle-steps/pass")
