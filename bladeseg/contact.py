@@ -20,9 +20,11 @@ import numpy as np
 
 from bladeseg import kinds as K
 from bladeseg.config.params import check_value
-from bladeseg.config.sections import TANGENTIAL_RATIO, ContactSpec, damping_rate, stiffness_per_mass
+from bladeseg.config.sections import (
+    MIN_STEPS_PER_CONTACT, TANGENTIAL_RATIO, ContactSpec, damping_rate, stiffness_per_mass)
 
-__all__ = ["ContactModel", "PairTable", "TANGENTIAL_RATIO", "damping_rate", "stiffness_per_mass"]
+__all__ = ["ContactModel", "PairTable", "MIN_STEPS_PER_CONTACT", "TANGENTIAL_RATIO", "damping_rate",
+           "stiffness_per_mass", "check_contact_input"]
 
 
 class PairTable:

@@ -15,7 +15,7 @@ import numpy as np
 
 from bladeseg import kinds as K
 from bladeseg import runtime
-from bladeseg.contact import ContactModel
+from bladeseg.contact import MIN_STEPS_PER_CONTACT, ContactModel
 from bladeseg.effects import Effects
 from bladeseg.engine.fields import CellGrid, NeighborRows, ParticleState, as_field_dtype
 from bladeseg.errors import CapacityError, InvalidStateError
@@ -134,7 +134,7 @@ class Engine:
         if dt is not None:
             if not (np.isfinite(dt) and dt > 0):
                 raise ValueError(f"time step dt must be positive, got {dt!r}")
-            if dt > tc / 5.0:
+            if dt > tc / MIN_STEPS_PER_CONTACT:
                 raise ValueError(
                     f"time step dt = {dt:.3g} s is longer than t_c / 5 = {tc / 5:.3g} s: a contact would "
                     f"last fewer than 5 steps and the spring-dashpot integration loses its accuracy "
