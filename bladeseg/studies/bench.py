@@ -20,6 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
+from bladeseg.studies.worker import run_worker, serve
+
+WORKER_MODULE = "bladeseg.studies.bench"
+"""Times one configuration in a fresh process: ``python -m bladeseg.studies.bench worker --precision f32 ...``."""
+
 SCENES = {
     "paper": [],
     "small": ["domain.width_over_dL=3", "domain.length_over_h=4.75"],
@@ -35,39 +40,51 @@ def bench_scene(name: str, overrides=()):
     return S.preset("h5.7-r2.5").with_overrides(SCENES[name] + SETTLE + ["name=bench-" + name] + list(overrides))
 
 
-def worker(a):
+SCENE_EFFECTS = ("gravity", "friction", "rotation")
+"""Effects ``--effects-off`` can switch off (the scene's ``effects.*`` switches)."""
+
+
+def effects_off_overrides(names: str) -> list:
+    """``"friction,rotation"`` -> scene overrides switching those effects off."""
+    off = [n.strip() for n in names.split(",") if n.strip()]
+    unknown = [n for n in off if n not in SCENE_EFFECTS]
+    if unknown:
+        raise ValueError(f"--effects-off: unknown effect {unknown[0]!r}; choose from {', '.join(SCENE_EFFECTS)}")
+    return [f"effects.{n}=false" for n in off]
+
+
+def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", precision: str = "f64",
+            threads=None, effects_off: str = "", settle_only: bool = False, overrides=()) -> dict:
+    """One configuration in this process (its runtime is started here): the
+    settled bed (f64, cached), then ``steps`` timed blade-phase steps after 20
+    for compilation and warm-up. With ``effects_off`` the same settled bed runs
+    with those effects compiled out; with ``settle_only`` only the bed is
+    prepared."""
     from bladeseg import runtime
-    runtime.init(arch=a.arch, precision=a.precision, threads=a.threads)
+    runtime.init(arch=arch, precision=precision, threads=threads)
     from bladeseg.sim import settle as prepare
-    sc = bench_scene(a.scene, a.set or ())
+    sc = bench_scene(scene_name, overrides)
     settle_scene = sc.with_overrides(["numerics.precision=f64"])
     engine, report = prepare.settled_engine(settle_scene, log=None)
-    if a.settle_only:
-        print(json.dumps({"settled": report.time, "steps": report.steps}))
-        return
-    if a.effects_off:
-        # the same settled bed, with the named effects compiled out
-        from bladeseg.effects import Effects
-        off = set(a.effects_off.split(","))
-        eff = Effects(**{k: (k not in off) for k in Effects.names()})
+    if settle_only:
+        return {"settled": report.time, "steps": report.steps}
+    if effects_off:
+        # the same settled bed, with the named effects compiled out; the engine
+        # comes from the scene like every other one (gravity from effects.gravity)
         p = engine.particles()
         engine.close()
-        from bladeseg.engine import Engine
-        from bladeseg import config as S
-        engine = Engine(p, S.build_box(sc), prepare.contact_model(sc), dt=sc.dt, effects=eff,
-                        density=sc.bed.density, blade_velocity=(0, 0, sc.blade.speed),
-                        gravity=(0, -9.8, 0), skin=sc.numerics.skin, kinematic_speed=sc.blade.speed)
+        engine = prepare.make_engine(sc.with_overrides(effects_off_overrides(effects_off)), particles=p,
+                                     blade_moving=True)
     engine.step(20)  # compile and warm up
     rebuilds0 = engine.stats.rebuilds
     t0 = time.perf_counter()
-    engine.step(a.steps)
+    engine.step(steps)
     loop = time.perf_counter() - t0
-    rec = dict(engine="bladeseg", scene=a.scene, arch=a.arch, precision=a.precision,
-               threads=a.threads, effects=str(engine.effects), atoms=engine.n, steps=a.steps,
-               loop_s=loop, steps_per_s=a.steps / loop, atom_steps_per_s=engine.n * a.steps / loop,
-               rebuilds=engine.stats.rebuilds - rebuilds0, neighbor_capacity=engine.rows.capacity,
-               contacts=engine.contact_count())
-    print(json.dumps(rec))
+    return dict(engine="bladeseg", scene=scene_name, arch=arch, precision=precision,
+                threads=threads, effects=str(engine.effects), atoms=engine.n, steps=steps,
+                loop_s=loop, steps_per_s=steps / loop, atom_steps_per_s=engine.n * steps / loop,
+                rebuilds=engine.stats.rebuilds - rebuilds0, neighbor_capacity=engine.rows.capacity,
+                contacts=engine.contact_count())
 
 
 def find_lammps_bench() -> Path | None:
@@ -81,75 +98,62 @@ def find_lammps_bench() -> Path | None:
     return None
 
 
-def _run_worker(args_list):
-    cmd = [sys.executable, "-m", "bladeseg.studies.bench", "worker"] + args_list
-    out = subprocess.run(cmd, capture_output=True, text=True)
+def _worker_args(scene_name, steps, arch, overrides, **extra) -> list:
+    args = ["--scene", scene_name, "--steps", str(steps), "--arch", arch]
+    for kv in overrides or ():
+        args += ["--set", kv]
+    for flag, value in extra.items():
+        if value is True:
+            args.append("--" + flag.replace("_", "-"))
+        elif value not in (None, False, ""):
+            args += ["--" + flag.replace("_", "-"), str(value)]
+    return args
+
+
+def run_lammps(script: Path, scene_name: str, config: str, steps: int) -> list:
+    """The LAMMPS peer's records for one of its configurations (its own script, its own process)."""
+    out = subprocess.run([sys.executable, str(script), "--scene", scene_name, "--configs", config,
+                          "--steps", str(steps), "--json"], capture_output=True, text=True)
     if out.returncode != 0:
-        raise RuntimeError(f"bench worker failed ({' '.join(args_list)}):\n{out.stderr[-3000:]}")
-    return json.loads(out.stdout.strip().splitlines()[-1])
+        raise RuntimeError(f"LAMMPS bench failed:\n{out.stderr[-3000:]}")
+    return json.loads(out.stdout[out.stdout.index("["):])
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(prog="bladeseg bench engine", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scene", choices=sorted(SCENES), default="paper")
-    ap.add_argument("--steps", type=int, default=2000, help="timed blade-phase steps per configuration")
-    ap.add_argument("--arch", default="cpu")
-    ap.add_argument("--precision", default="f64,f32", help="comma list of f64, f32")
-    ap.add_argument("--threads", default="1,2", help="comma list of CPU thread counts")
-    ap.add_argument("--effects-off", default="friction,rotation",
-                    help="also time this comma list of effects switched off ('' to skip)")
-    ap.add_argument("--lammps", nargs="?", const="auto", default=None,
-                    help="also run the LAMMPS peer (path to its bench script, or auto-detect)")
-    ap.add_argument("--lammps-configs", default="serial,mpi2")
-    ap.add_argument("--set", action="append", metavar="KEY=VALUE",
-                    help="override a scene key, e.g. domain.width_over_dL=12 (repeatable)")
-    ap.add_argument("--repeats", type=int, default=3,
-                    help="alternating rounds; the table reports each configuration's median (shared "
-                         "machines scatter single runs by 10-30 %%)")
-    ap.add_argument("--json", action="store_true")
-    a = ap.parse_args(argv)
-
-    common = ["--scene", a.scene, "--steps", str(a.steps), "--arch", a.arch]
-    for kv in a.set or ():
-        common += ["--set", kv]
-    if a.set and a.lammps:
-        raise SystemExit("--set changes the scene; the LAMMPS peer runs only its own scenes: drop --lammps")
+def bench_engine(scene_name="paper", steps=2000, arch="cpu", precisions=("f64", "f32"), threads=("1", "2"),
+                 effects_off="friction,rotation", lammps: Path | None = None, lammps_configs=("serial", "mpi2"),
+                 overrides=(), repeats=3, as_json=False) -> list:
+    """Time every configuration (precision x threads, plus ``effects_off`` at
+    the first precision and the last thread count) ``repeats`` times, each in
+    its own process, alternating with the LAMMPS peer's configurations when
+    ``lammps`` (its bench script) is given. Prints a line per run (unless
+    ``as_json``) and then the summary table (or, ``as_json``, the runs and the
+    summary as JSON); returns the summary (:func:`summarize`)."""
+    if overrides and lammps:
+        raise ValueError("--set changes the scene; the LAMMPS peer runs only its own scenes: drop --lammps")
     print("preparing the settled bed (cached after the first time)...", file=sys.stderr, flush=True)
-    _run_worker(common + ["--precision", "f64", "--settle-only"])
-    configs = [(p, t, "") for p in a.precision.split(",") for t in a.threads.split(",")]
-    if a.effects_off:
-        configs.append((a.precision.split(",")[0], a.threads.split(",")[-1], a.effects_off))
-    lammps = None
-    if a.lammps:
-        lammps = Path(a.lammps) if a.lammps != "auto" else find_lammps_bench()
-        if lammps is None or not lammps.exists():
-            raise SystemExit("LAMMPS peer bench not found; pass its path: --lammps PATH/peers/lammps/bench")
-    lammps_cfgs = a.lammps_configs.split(",") if lammps else []
+    run_worker(WORKER_MODULE, _worker_args(scene_name, steps, arch, overrides, precision="f64", settle_only=True))
+    configs = [(p, t, "") for p in precisions for t in threads]
+    if effects_off:
+        configs.append((precisions[0], threads[-1], effects_off))
+    lammps_cfgs = list(lammps_configs) if lammps else []
     rows = []
     # alternate engines so that drifts of a shared machine hit both alike
-    for rnd in range(a.repeats):
+    for rnd in range(repeats):
         for k in range(max(len(configs), len(lammps_cfgs))):
+            records = []
             if k < len(configs):
                 prec, thr, off = configs[k]
-                extra = ["--precision", prec, "--threads", thr] + (["--effects-off", off] if off else [])
-                rec = _run_worker(common + extra)
+                args = _worker_args(scene_name, steps, arch, overrides, precision=prec, threads=thr, effects_off=off)
+                records.append(run_worker(WORKER_MODULE, args))
+            if k < len(lammps_cfgs):
+                records += run_lammps(lammps, scene_name, lammps_cfgs[k], steps)
+            for rec in records:
                 rec["round"] = rnd
                 rows.append(rec)
-                if not a.json:
+                if not as_json:
                     print(_line(rec), flush=True)
-            if k < len(lammps_cfgs):
-                out = subprocess.run([sys.executable, str(lammps), "--scene", a.scene, "--configs", lammps_cfgs[k],
-                                      "--steps", str(a.steps), "--json"], capture_output=True, text=True)
-                if out.returncode != 0:
-                    raise RuntimeError(f"LAMMPS bench failed:\n{out.stderr[-3000:]}")
-                for rec in json.loads(out.stdout[out.stdout.index("["):]):
-                    rec["round"] = rnd
-                    rows.append(rec)
-                    if not a.json:
-                        print(_line(rec), flush=True)
     summary = summarize(rows)
-    if a.json:
+    if as_json:
         print(json.dumps({"runs": rows, "summary": summary}, indent=1))
     else:
         print(table(summary))
@@ -209,8 +213,8 @@ def table(rows):
     return "\n".join(lines)
 
 
-def _worker_main(argv):
-    ap = argparse.ArgumentParser()
+def _worker(argv) -> dict:
+    ap = argparse.ArgumentParser(prog=f"python -m {WORKER_MODULE} worker")
     ap.add_argument("--scene", default="paper")
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--arch", default="cpu")
@@ -219,11 +223,9 @@ def _worker_main(argv):
     ap.add_argument("--effects-off", default="")
     ap.add_argument("--settle-only", action="store_true")
     ap.add_argument("--set", action="append")
-    worker(ap.parse_args(argv))
+    a = ap.parse_args(argv)
+    return measure(a.scene, a.steps, a.arch, a.precision, a.threads, a.effects_off, a.settle_only, a.set or ())
 
 
 if __name__ == "__main__":
-    if len(sys.argv) > 1 and sys.argv[1] == "worker":
-        _worker_main(sys.argv[2:])
-    else:
-        main(sys.argv[1:])
+    sys.exit(serve(sys.argv[1:], _worker, "bladeseg bench engine"))

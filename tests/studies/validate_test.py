@@ -35,7 +35,7 @@ def test_single_precision_passes_the_same_checks():
     import subprocess
     import sys
     cases = ["impact-unequal", "impact-wall", "slide-to-roll", "momentum", "blade-kinematics", "periodic-history"]
-    cmd = [sys.executable, "-m", "bladeseg.cli", "validate", "--precision", "f32", "--json", "--threads", "1"]
+    cmd = [sys.executable, "-m", "bladeseg", "validate", "--precision", "f32", "--json", "--threads", "1"]
     for c in cases:
         cmd += ["--case", c]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)

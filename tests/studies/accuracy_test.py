@@ -64,9 +64,15 @@ def test_reference_seeds_give_a_noise_floor(result):
     assert ref["seeds"] == 2
     for name in ("ycm_rise_per_pass", "ycm_last", "packing_fraction", "profile_rms"):
         assert ref[name]["std"] > 0 and math.isfinite(ref[name]["floor"]), name
-        assert ref[name]["floor"] > ref[name]["std"]
+        # the floor is s sqrt(1 + 1/n) for n = 2 reference seeds (module docstring)
+        assert ref[name]["floor"] == pytest.approx(ref[name]["std"] * math.sqrt(1.5), rel=1e-12), name
     a, b = _rows(result, role="reference")
     assert a["ycm_last"] != b["ycm_last"]
+    for name in ("ycm_rise_per_pass", "ycm_last", "packing_fraction", "settled_depth"):
+        # mean and spread of the reference seeds only (variants excluded); the
+        # ddof = 1 standard deviation of two values is |a - b| / sqrt(2)
+        assert ref[name]["mean"] == pytest.approx((a[name] + b[name]) / 2, rel=1e-12), name
+        assert ref[name]["std"] == pytest.approx(abs(a[name] - b[name]) / math.sqrt(2), rel=1e-12), name
     for r in result.rows:
         assert 0.5 < r["packing_fraction"] < 0.75
         assert 0 < r["max_overlap_over_d_small"] < 0.5
@@ -74,8 +80,10 @@ def test_reference_seeds_give_a_noise_floor(result):
         assert r["profile_rms"] >= 0
         # errors are distances to the reference mean
         assert r["ycm_last_error"] == pytest.approx(abs(r["ycm_last"] - ref["ycm_last"]["mean"]))
-    # two seeds sit symmetrically about their mean
-    assert a["ycm_last_error"] == pytest.approx(b["ycm_last_error"])
+    # a reference seed's error is half the seed-to-seed difference: 1/sqrt(6) of
+    # the floor (|a - b|/2 against |a - b| sqrt(3)/2), so it is within noise
+    assert a["ycm_last_error"] == pytest.approx(abs(a["ycm_last"] - b["ycm_last"]) / 2, rel=1e-12)
+    assert a["ycm_last_within_noise"] and b["ycm_last_within_noise"]
 
 
 def test_outputs_exist_and_parse(result):
@@ -108,13 +116,13 @@ def test_bad_requests_are_refused():
 
 def test_single_precision_variant_runs_in_a_worker(tmp_path, monkeypatch):
     """A variant in another precision than this process's runs through
-    ``python -m bladeseg.study worker`` and comes back as the same statistics."""
+    ``python -m bladeseg.studies.variant worker`` and comes back as the same statistics."""
     from bladeseg import runtime
     from bladeseg import config as S
     monkeypatch.setenv("BLADESEG_CACHE", str(tmp_path / "cache"))
     assert runtime.current().precision == "f64"
     base = S.preset("tiny").with_overrides(study.QUICK_BASE_OVERRIDES)
-    scene = study._scene_for(base, {"numerics.tc_over_dt": 10.0, "numerics.precision": "f32"}, 0,
+    scene = study.scene_for(base, {"numerics.tc_over_dt": 10.0, "numerics.precision": "f32"}, 0,
                              "precision-f32", 1, "cpu")
     stats = study.run_variant(scene, tmp_path / "f32")
     assert S.Scene.from_toml(tmp_path / "f32" / "scene.toml").numerics.precision == "f32"
@@ -125,6 +133,24 @@ def test_single_precision_variant_runs_in_a_worker(tmp_path, monkeypatch):
         assert stats[k] == pytest.approx(v, abs=2e-4), k
 
 
+def _command(argv):
+    """``bladeseg <argv>`` through the study's own command module."""
+    from bladeseg.cli import study as study_cli
+    from bladeseg.cli.common import ArgumentParser
+    parser = ArgumentParser(prog="bladeseg")
+    study_cli.register(parser.add_subparsers(dest="command", parser_class=ArgumentParser))
+    args = parser.parse_args(argv)
+    return args.handler(args)
+
+
 def test_main_refuses_unknown_knob(capsys):
-    assert study.main(["accuracy", "--quick", "--knobs", "nope"]) == 2
+    assert _command(["study", "accuracy", "--quick", "--knobs", "nope"]) == 2
     assert "unknown knob" in capsys.readouterr().err
+
+
+def test_command_refuses_bad_values_and_a_missing_study():
+    from bladeseg.errors import UsageError
+    with pytest.raises(UsageError, match="KNOB=V1,V2"):
+        _command(["study", "accuracy", "--values", "tc_over_dt"])
+    with pytest.raises(UsageError, match="bladeseg study accuracy"):
+        _command(["study"])

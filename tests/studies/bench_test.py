@@ -5,6 +5,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from bladeseg.studies import bench
 from bladeseg import config as S
 
@@ -15,7 +17,7 @@ QUICK = ["bed.depth_over_dL=2", "domain.width_over_dL=2.6", "domain.length_over_
 
 def test_bench_quick_mode(tmp_path, monkeypatch):
     monkeypatch.setenv("BLADESEG_CACHE", str(tmp_path))
-    cmd = [sys.executable, "-m", "bladeseg.bench", "--scene", "small", "--steps", "50", "--repeats", "2",
+    cmd = [sys.executable, "-m", "bladeseg", "bench", "engine", "--scene", "small", "--steps", "50", "--repeats", "2",
            "--precision", "f64", "--threads", "1", "--json"]
     for kv in QUICK:
         cmd += ["--set", kv]
@@ -30,5 +32,11 @@ def test_bench_quick_mode(tmp_path, monkeypatch):
     assert len(summary) == 2
     on, off = summary
     assert "friction=on" in on["effects"] and "friction=off, rotation=off" in off["effects"]
-    for r in summary:
-        assert r["rounds"] == 2 and r["min_atom_steps_per_s"] <= r["atom_steps_per_s"] <= r["max_atom_steps_per_s"]
+    for r, same in ((on, [x for x in runs if "friction=on" in x["effects"]]),
+                    (off, [x for x in runs if "friction=off" in x["effects"]])):
+        # each summary row is the median, min and max of its own configuration's rounds
+        rates = sorted(x["atom_steps_per_s"] for x in same)
+        assert r["rounds"] == len(same) == 2
+        assert r["atom_steps_per_s"] == pytest.approx((rates[0] + rates[1]) / 2, rel=1e-12)
+        assert (r["min_atom_steps_per_s"], r["max_atom_steps_per_s"]) == (rates[0], rates[-1])
+        assert all(x["rebuilds"] >= 0 and x["contacts"] > 0 for x in same)

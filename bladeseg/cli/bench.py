@@ -1,0 +1,54 @@
+"""``bladeseg bench engine``: blade-phase throughput (:mod:`bladeseg.studies.bench`)."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from bladeseg.cli.common import UsageError
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers):
+    """``bench`` with its one benchmark, ``engine``."""
+    from bladeseg.studies import bench
+    p = subparsers.add_parser("bench", help="benchmarks: 'bladeseg bench engine --help'",
+                              description="Benchmarks: 'bladeseg bench engine [options]'.")
+    p.set_defaults(handler=run, benchmark=None)
+    which = p.add_subparsers(dest="benchmark", metavar="engine")
+    e = which.add_parser("engine", help="blade-phase throughput on the study's shallow scene",
+                         description=bench.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    e.add_argument("--scene", choices=sorted(bench.SCENES), default="paper")
+    e.add_argument("--steps", type=int, default=2000, help="timed blade-phase steps per configuration")
+    e.add_argument("--arch", default="cpu")
+    e.add_argument("--precision", default="f64,f32", help="comma list of f64, f32")
+    e.add_argument("--threads", default="1,2", help="comma list of CPU thread counts")
+    e.add_argument("--effects-off", default="friction,rotation",
+                   help="also time this comma list of effects switched off ('' to skip)")
+    e.add_argument("--lammps", nargs="?", const="auto", default=None,
+                   help="also run the LAMMPS peer (path to its bench script, or auto-detect)")
+    e.add_argument("--lammps-configs", default="serial,mpi2")
+    e.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scene key, e.g. domain.width_over_dL=12 (repeatable)")
+    e.add_argument("--repeats", type=int, default=3,
+                   help="alternating rounds; the table reports each configuration's median (shared "
+                        "machines scatter single runs by 10-30 %%)")
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(handler=run)
+
+
+def run(args) -> int:
+    from bladeseg.studies import bench
+    if args.benchmark != "engine":
+        raise UsageError("name a benchmark: bladeseg bench engine [options]")
+    if args.set and args.lammps:
+        raise UsageError("--set changes the scene; the LAMMPS peer runs only its own scenes: drop --lammps")
+    lammps = None
+    if args.lammps:
+        lammps = Path(args.lammps) if args.lammps != "auto" else bench.find_lammps_bench()
+        if lammps is None or not lammps.exists():
+            raise UsageError("LAMMPS peer bench not found; pass its path: --lammps PATH/peers/lammps/bench")
+    bench.bench_engine(args.scene, args.steps, args.arch, args.precision.split(","), args.threads.split(","),
+                       args.effects_off, lammps, args.lammps_configs.split(","), args.set or (), args.repeats,
+                       args.json)
+    return 0

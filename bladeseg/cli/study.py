@@ -1,0 +1,74 @@
+"""``bladeseg study accuracy``: what accuracy costs in time (:mod:`bladeseg.studies.accuracy`)."""
+from __future__ import annotations
+
+import sys
+
+from bladeseg.cli.common import UsageError
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers):
+    """``study`` with its one study, ``accuracy``."""
+    from bladeseg.studies.knobs import KNOBS, QUICK_KNOBS, label_value
+    p = subparsers.add_parser("study", help="accuracy against wall time: 'bladeseg study accuracy --help'",
+                              description="Studies: 'bladeseg study accuracy [options]'.")
+    p.set_defaults(handler=run, study=None)
+    which = p.add_subparsers(dest="study", metavar="accuracy")
+    a = which.add_parser(
+        "accuracy", help="vary one knob at a time, accuracy against wall time",
+        description="What accuracy costs in time: vary one knob at a time away from a reference (the "
+                    "most accurate setting), run each variant, and report accuracy against the reference "
+                    "(seed-to-seed spread as the noise floor) and against analytic impacts versus wall "
+                    "time, as a table (printed; CSV, JSON, markdown) and a plot (PNG).",
+        epilog="Knobs (reference first; --quick values in brackets): "
+               + "; ".join(f"{k.name} ({k.key}): {', '.join(label_value(v) for v in k.values)} "
+                           f"[{', '.join(label_value(v) for v in k.quick_values)}]" for k in KNOBS.values())
+               + ". Expected wall time on 2 CPU threads, nothing cached: --quick about 1.5 minutes; "
+                 "the default (demo, all knobs, 3 passes) about 20 minutes.")
+    a.add_argument("--quick", action="store_true",
+                   help="base scene tiny, 2 passes, quick knob values (seconds per run)")
+    a.add_argument("--base", default=None,
+                   help="base preset (default demo; --quick: tiny with a 1.2 mm skin and L_x = 2.6 d_L)")
+    a.add_argument("--out", default="outputs/accuracy", help="output directory (default outputs/accuracy)")
+    a.add_argument("--knobs", default=None,
+                   help=f"comma-separated subset of {','.join(KNOBS)} (default: all; --quick: "
+                        f"{','.join(QUICK_KNOBS)})")
+    a.add_argument("--values", action="append", default=[], metavar="KNOB=V1,V2,...",
+                   help="replace a knob's values (first: the reference's); repeatable")
+    a.add_argument("--passes", type=int, default=None, help="passes per run (default 3; --quick 2)")
+    a.add_argument("--seeds", type=int, default=2, help="reference seeds, >= 2 (default 2)")
+    a.add_argument("--threads", type=int, default=None, help="CPU threads (default: Taichi's)")
+    a.add_argument("--arch", default="cpu", help="Taichi backend (default cpu)")
+    a.set_defaults(handler=run)
+
+
+def parse_values(items) -> dict:
+    """``["KNOB=V1,V2", ...]`` -> {knob: [values]}."""
+    from bladeseg.studies.knobs import parse_value
+    values = {}
+    for item in items:
+        if "=" not in item:
+            raise UsageError(f"--values expects KNOB=V1,V2,..., got {item!r}")
+        k, v = item.split("=", 1)
+        values[k.strip()] = [parse_value(x) for x in v.split(",") if x.strip()]
+    return values
+
+
+def run(args) -> int:
+    """Exit status 2, with ``error: ...`` on stderr, for a request the study refuses."""
+    if args.study != "accuracy":
+        raise UsageError("name a study: bladeseg study accuracy [options]")
+    values = parse_values(args.values)
+    knobs = [k.strip() for k in args.knobs.split(",") if k.strip()] if args.knobs else None
+    from bladeseg import runtime
+    from bladeseg.studies.accuracy import accuracy_study
+    if runtime.current() is None:
+        runtime.init(arch=args.arch, precision="f64", threads=args.threads)
+    try:
+        accuracy_study(args.base, knobs, quick=args.quick, values=values,
+                       passes=args.passes, seeds=args.seeds, out=args.out, threads=args.threads)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
