@@ -138,8 +138,8 @@ class AtStart(Trigger):
 class EverySimSeconds(Trigger):
     """Every ``seconds`` of simulated time, in whole steps of ``round(seconds / dt)``,
     from the step the schedule starts at (:meth:`start_at`; unset: the first
-    moment it is asked). Fires at any moment kind once its step is reached,
-    and asks the loop to stop at that step."""
+    moment it is asked). Fires at ``"start"`` and ``"step"`` moments once its
+    step is reached, and asks the loop to stop at that step."""
 
     def __init__(self, seconds: float, dt: float):
         if not (isinstance(seconds, (int, float)) and math.isfinite(seconds) and seconds > 0):
@@ -152,6 +152,9 @@ class EverySimSeconds(Trigger):
         self.next = None if step is None else int(step)
 
     def __call__(self, moment):
+        if moment.at_pass_end:
+            # a pass end is also the end of a chunk: its "step" moment came first
+            return False
         if self.next is None:
             self.next = moment.step
         if moment.step >= self.next:

@@ -1,0 +1,261 @@
+"""The standard writers of a run directory, one output each (see
+:mod:`bladeseg.sim.writer` for the protocol and :mod:`bladeseg.sim.triggers`
+for when they fire). Frames and the movie are writers of :mod:`bladeseg.viz`.
+
+==================  =========================================  ==========================
+writer (``name``)   output                                     default trigger
+==================  =========================================  ==========================
+``metrics``         ``metrics.csv`` row, ``Run.metrics``       every pass end (N = 0 too)
+``profiles``        ``profiles.npz``                           every pass end
+``snapshot_npz``    ``snapshots/pass_NNNN.npz``                N = 0, every k passes, last
+``snapshot_dump``   ``snapshots/pass_NNNN.dump`` (LAMMPS)      same
+``snapshot_vtk``    ``snapshots/pass_NNNN.vtk`` (ParaView)     same
+``fit``             ``fit.json`` (each pass), ``ycm.png`` (end) every pass end
+``pass_log``        the pass line of ``run.log``               every pass end
+``pass_callbacks``  ``Run.pass_callbacks(run, row)``           every pass end after N = 0
+``frame_callbacks`` ``Run.frame_callbacks(engine)``            every ``run.frames_every`` s
+``checkpoint``      ``checkpoint.npz``                         every k passes, every m min
+==================  =========================================  ==========================
+"""
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from bladeseg import analysis as A
+from bladeseg.errors import RunError
+from bladeseg.io.atomic import atomic_text
+from bladeseg.io.jsonsafe import clean_json, json_default
+from bladeseg.io.metrics import MetricsFile, read_metrics
+from bladeseg.io.snapshot import FORMATS, WRITERS, SnapshotInfo, snapshot_pass, snapshot_path
+from bladeseg.sim.measure import profile_series
+from bladeseg.sim.triggers import (AtPasses, Any, EveryPasses, EverySimSeconds, EveryWallMinutes, FinalPass,
+                                   Never)
+from bladeseg.sim.writer import Writer
+
+__all__ = ["MetricsWriter", "ProfilesWriter", "SnapshotWriter", "FitWriter", "PassLogWriter",
+           "PassCallbackWriter", "FrameCallbackWriter", "CheckpointWriter", "standard_writers", "fit_series",
+           "refit", "SNAPSHOTS_DIR"]
+
+SNAPSHOTS_DIR = "snapshots"
+FIT_FILE = "fit.json"
+YCM_PLOT = "ycm.png"
+
+
+class MetricsWriter(Writer):
+    """Appends the record's row to ``metrics.csv`` (fsynced) and ``Run.metrics``."""
+    name = "metrics"
+
+    def __init__(self, trigger=None):
+        super().__init__(trigger or EveryPasses(1))
+        self.file = None
+
+    def attach(self, run):
+        self.file = MetricsFile(run.out_dir)
+
+    def write(self, run, moment, record):
+        self.file.append(record.row)
+        run.metrics.append(record.row)
+
+    def state(self):
+        return {"bytes": self.file.size}
+
+    def rollback(self, run_dir, checkpoint):
+        removed = MetricsFile(run_dir).truncate(int(checkpoint.state["bytes"]))
+        return [f"rolled back {removed} bytes of metrics.csv written after the checkpoint"] if removed else []
+
+
+class ProfilesWriter(Writer):
+    """Keeps the profiles of every record and rewrites ``profiles.npz`` atomically."""
+    name = "profiles"
+
+    def __init__(self, scene, trigger=None):
+        super().__init__(trigger or EveryPasses(1))
+        self.series = profile_series(scene)
+
+    def write(self, run, moment, record):
+        self.series.append(record.profile)
+        self.series.save(run.out_dir)
+
+    def rollback(self, run_dir, checkpoint):
+        dropped = self.series.load_until(run_dir, checkpoint.passes_done, checkpoint.n_records)
+        return [f"dropped {dropped} profile records after pass {checkpoint.passes_done}"] if dropped else []
+
+
+def snapshot_trigger(every_passes: int):
+    """N = 0, the last pass of the run, and every ``every_passes`` passes (0: none between)."""
+    parts = [AtPasses([0]), FinalPass()]
+    if every_passes > 0:
+        parts.append(EveryPasses(every_passes))
+    return Any(*parts)
+
+
+class SnapshotWriter(Writer):
+    """``snapshots/pass_NNNN.<fmt>`` in one format (npz, dump or vtk)."""
+
+    def __init__(self, fmt: str, trigger):
+        if fmt not in FORMATS:
+            raise ValueError(f"snapshot format {fmt!r} is not one of {', '.join(FORMATS)}")
+        super().__init__(trigger)
+        self.fmt = fmt
+        self.name = f"snapshot_{fmt}"
+
+    def write(self, run, moment, record):
+        directory = Path(run.out_dir) / SNAPSHOTS_DIR
+        directory.mkdir(parents=True, exist_ok=True)
+        info = SnapshotInfo(record.pass_number, run.engine.time, run.engine.step_count,
+                            record.row["segregation_index"], record.row["blade_z"], run.scene.wall_top)
+        WRITERS[self.fmt](snapshot_path(directory, record.pass_number, self.fmt), record.particles,
+                          run.engine.box, info)
+
+    def rollback(self, run_dir, checkpoint):
+        directory = Path(run_dir) / SNAPSHOTS_DIR
+        dropped = 0
+        if directory.is_dir():
+            for f in sorted(directory.glob(f"pass_*.{self.fmt}")):
+                n = snapshot_pass(f)
+                if n is not None and n > checkpoint.passes_done:
+                    f.unlink()
+                    dropped += 1
+        return [f"removed {dropped} .{self.fmt} snapshots after pass {checkpoint.passes_done}"] if dropped else []
+
+
+def fit_series(N, Y) -> dict:
+    """The content of ``fit.json`` for the series ``Y_CM(N)``."""
+    N = np.asarray(N, dtype=np.float64)
+    Y = np.asarray(Y, dtype=np.float64)
+    out = {"model": "Y_CM(N) = (Y_max - Y_0)(1 - exp(-N/tau)) + Y_0, Y_0 held at the measured N = 0 value",
+           "N": N.tolist(), "Y_CM": [None if not math.isfinite(y) else y for y in Y.tolist()]}
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            fit = A.fit_exponential(N, Y)
+        out.update(fit.to_dict())
+        out["fitted"] = bool(math.isfinite(fit.tau))
+    except (ValueError, RuntimeError) as err:
+        out.update(fitted=False, exponential_ok=False, verdict=f"exponential model not fitted: {err}")
+    return out
+
+
+def refit(run_dir, write: bool = True) -> dict:
+    """Refit ``Y_CM(N)`` from ``metrics.csv``; writes ``fit.json`` (unless
+    ``write=False``) and returns its content."""
+    rows = read_metrics(run_dir)
+    if not rows:
+        raise RunError(f"{Path(run_dir) / 'metrics.csv'} holds no rows yet")
+    result = fit_series([r["pass"] for r in rows], [r["segregation_index"] for r in rows])
+    if write:
+        atomic_text(Path(run_dir) / FIT_FILE, json.dumps(clean_json(result), indent=2, allow_nan=False,
+                                                          default=json_default) + "\n")
+    return result
+
+
+class FitWriter(Writer):
+    """Refits ``Y_CM(N)`` into ``fit.json`` after every record; draws ``ycm.png``
+    when the run ends (interrupted or not)."""
+    name = "fit"
+
+    def __init__(self, trigger=None):
+        super().__init__(trigger or EveryPasses(1))
+        self.last = None
+
+    def write(self, run, moment, record):
+        self.last = refit(run.out_dir)
+
+    def rollback(self, run_dir, checkpoint):
+        if read_metrics(run_dir):
+            self.last = refit(run_dir)
+        return []
+
+    def finish(self, run, interrupted):
+        from bladeseg.viz.ycm_plot import plot_ycm
+        try:
+            plot_ycm(run.metrics, self.last or refit(run.out_dir), Path(run.out_dir) / YCM_PLOT)
+        except Exception as err:  # a plot must not lose a finished run
+            run.log(f"could not write {YCM_PLOT}: {type(err).__name__}: {err}")
+
+
+def _mm(v) -> str:
+    return "-" if v is None or not math.isfinite(v) else f"{v * 1e3:.1f}"
+
+
+class PassLogWriter(Writer):
+    """The one-line summary of each record in ``run.log``."""
+    name = "pass_log"
+
+    def __init__(self, trigger=None):
+        super().__init__(trigger or EveryPasses(1))
+
+    def write(self, run, moment, record):
+        row, n = record.row, record.pass_number
+        rate = row["particle_steps_per_second"]
+        run.log(f"pass {n:4d}: Y_CM = {row['segregation_index']:+.4f}  y_L = {row['y_large'] * 1e3:.2f} mm  "
+                f"y_S = {row['y_small'] * 1e3:.2f} mm  c_L = {row['large_fraction']:.3f}  "
+                f"region {row['region_method']} [{_mm(row['region_z_min'])}, {_mm(row['region_z_max'])}] mm  "
+                f"KE = {row['kinetic_energy']:.3g} J  max overlap = {row['max_overlap'] * 1e3:.3f} mm  "
+                f"wall {row['wall_seconds']:.1f} s" + (f"  {rate:.3g} particle-steps/s" if math.isfinite(rate)
+                                                       else ""))
+
+
+class PassCallbackWriter(Writer):
+    """Calls ``f(run, row)`` for each callable in ``Run.pass_callbacks`` after each pass."""
+    name = "pass_callbacks"
+
+    def __init__(self, trigger=None):
+        super().__init__(trigger or EveryPasses(1, skip_zero=True))
+
+    def write(self, run, moment, record):
+        for callback in list(run.pass_callbacks):
+            callback(run, record.row)
+
+
+class FrameCallbackWriter(Writer):
+    """Calls ``f(engine)`` for each callable in ``Run.frame_callbacks`` on the frame schedule."""
+    name = "frame_callbacks"
+
+    def write(self, run, moment, record):
+        for callback in list(run.frame_callbacks):
+            callback(run.engine)
+
+
+class CheckpointWriter(Writer):
+    """``checkpoint.npz`` every ``every_passes`` passes and every ``every_minutes``
+    of wall time (possibly mid-pass). The run also checkpoints after N = 0, at
+    the end and on Ctrl-C, so this writer skips the last pass of a run call."""
+    name = "checkpoint"
+
+    def __init__(self, every_passes: int = 0, every_minutes: float = 0.0):
+        self.every_minutes = float(every_minutes)
+        self.wall = EveryWallMinutes(every_minutes) if every_minutes > 0 else None
+        parts = [EveryPasses(every_passes, skip_zero=True)] if every_passes > 0 else []
+        if self.wall is not None:
+            parts.append(self.wall)
+        super().__init__(Any(*parts) if parts else Never())
+
+    def written(self):
+        """A checkpoint was written (by this writer or the run): restart the wall clock."""
+        if self.wall is not None:
+            self.wall.reset()
+
+    def write(self, run, moment, record):
+        if moment.at_pass_end and moment.pass_number >= moment.target_passes:
+            return
+        run.checkpoint()
+        if moment.kind == "step":
+            run.log(f"checkpoint (every {self.every_minutes:g} min) at step {moment.step}, in pass "
+                    f"{moment.pass_number + 1}")
+
+
+def standard_writers(scene) -> list:
+    """The writers every run directory has, in the order they fire."""
+    r = scene.run
+    snapshots = [SnapshotWriter(fmt, snapshot_trigger(r.snapshot_every_passes)) for fmt in FORMATS]
+    writers = [MetricsWriter(), ProfilesWriter(scene), *snapshots, FitWriter(), PassLogWriter(),
+               PassCallbackWriter(), CheckpointWriter(r.checkpoint_every_passes, r.checkpoint_every_minutes)]
+    if r.frames_every:
+        writers.append(FrameCallbackWriter(EverySimSeconds(r.frames_every, scene.dt)))
+    return writers

@@ -1,0 +1,89 @@
+"""What a run shows while it works: a rich progress bar with an ETA on a
+terminal (plain, rare heartbeat lines otherwise), and ``run.log``, the one
+log of a run directory (every line also shown)."""
+from __future__ import annotations
+
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+from typing import Optional
+
+__all__ = ["Display", "RunLog", "HEARTBEAT_SECONDS"]
+
+HEARTBEAT_SECONDS = 300.0
+"""Without a progress bar, a progress line at most this often."""
+LOG_FILE = "run.log"
+
+
+class Display:
+    """A rich progress bar on a terminal; plain, rare lines otherwise."""
+
+    def __init__(self, enabled: Optional[bool], console: bool):
+        self.console = console
+        tty = bool(getattr(sys.stdout, "isatty", lambda: False)())
+        self.rich = bool(console and (tty if enabled is None else enabled))
+        self.progress = None
+        self.task = None
+        self.settle_task = None
+        self.last_line = time.monotonic()
+
+    def __enter__(self):
+        if self.rich:
+            from rich.progress import (BarColumn, Progress, TextColumn, TimeElapsedColumn,
+                                       TimeRemainingColumn)
+            self.progress = Progress(
+                TextColumn("[bold]{task.description}"), BarColumn(),
+                TextColumn("{task.fields[detail]}"), TextColumn("ETA"), TimeRemainingColumn(),
+                TimeElapsedColumn(), transient=False)
+            self.progress.start()
+        return self
+
+    def __exit__(self, *exc):
+        if self.progress is not None:
+            self.progress.stop()
+            self.progress = None
+
+    def print(self, text: str):
+        if not self.console:
+            return
+        if self.progress is not None:
+            self.progress.console.print(text, markup=False, highlight=False)
+        else:
+            print(text, flush=True)
+
+    def start_passes(self, total_steps: int, done_steps: int):
+        if self.progress is not None:
+            self.task = self.progress.add_task("passes", total=max(total_steps, 1), completed=done_steps,
+                                               detail="")
+
+    def update(self, done_steps: int, detail: str, description: str, heartbeat=None):
+        if self.progress is not None and self.task is not None:
+            self.progress.update(self.task, completed=done_steps, detail=detail, description=description)
+        elif heartbeat is not None and time.monotonic() - self.last_line > HEARTBEAT_SECONDS:
+            self.last_line = time.monotonic()
+            heartbeat(f"{description}: {detail}")
+
+    def settle(self, t: float, end: float, ke: float):
+        if self.progress is None:
+            return
+        if self.settle_task is None:
+            self.settle_task = self.progress.add_task("settling", total=end, detail="")
+        self.progress.update(self.settle_task, completed=min(t, end),
+                             detail=f"t = {t:.3f} s, KE/particle = {ke:.3g} J")
+
+
+class RunLog:
+    """``run.log`` of a run directory (appended to by every resume); each line
+    is time-stamped in the file and shown on the display."""
+
+    def __init__(self, run_dir, display: Display):
+        self.path = Path(run_dir) / LOG_FILE
+        self.display = display
+
+    def __call__(self, message: str):
+        stamp = datetime.now().strftime("%Y-%m-%d %H:%M:%S")
+        with open(self.path, "a", encoding="utf-8") as f:
+            f.write(f"{stamp} {message}\n")
+        self.display.print(message)
+        self.display.last_line = time.monotonic()

@@ -1,0 +1,245 @@
+"""Starting a run: a new run directory (:func:`create_run`) or the
+continuation of one from its checkpoint (:func:`resume_run`).
+
+A resume checks that the scene is the one the checkpoint was taken with
+(what a resume may change: run length, output cadence, backend and threads),
+asks every writer to roll back what it wrote after the checkpoint (metrics.csv
+is truncated to its length then, later profiles, snapshots and frames are
+dropped), and restores every writer's state and trigger schedule.
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from bladeseg import config as S
+from bladeseg.errors import RunError, RunInterrupted
+from bladeseg.io.checkpoint import CHECKPOINT_FILE, read_checkpoint
+from bladeseg.io.metrics import MetricsFile, read_metrics
+from bladeseg.sim.measure import DEPTH_TOLERANCE, settled_bed_report
+from bladeseg.sim.outputs import SNAPSHOTS_DIR, standard_writers
+from bladeseg.sim.progress import Display, RunLog
+from bladeseg.sim.writer import CheckpointView
+
+__all__ = ["create_run", "resume_run", "RUN_FILES"]
+
+RUN_FILES = ("scene.toml", "metrics.csv", "profiles.npz", "fit.json", CHECKPOINT_FILE, "run.log", "ycm.png")
+"""Files whose presence means a run is in the directory."""
+RUN_OUTPUTS = ("movie.mp4", "movie.gif")
+"""Also replaced by ``overwrite`` (with the frames), but not a sign that a run is there."""
+SCENE_FILE = "scene.toml"
+
+
+def init_runtime(scene: S.Scene):
+    """Start this process's Taichi runtime for ``scene.numerics``."""
+    from bladeseg import runtime
+    n = scene.numerics
+    try:
+        return runtime.init(arch=n.arch, precision=n.precision, threads=n.threads)
+    except RuntimeError as err:
+        raise RunError(f"{err}; this scene asks for arch={n.arch}, precision={n.precision}, "
+                       f"threads={n.threads}") from None
+
+
+def flatten(d: dict, prefix: str = "") -> dict:
+    """``{"a": {"b": 1}}`` -> ``{"a.b": 1}``."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[prefix + k] = v
+    return out
+
+
+def scene_physics(scene_dict: dict) -> dict:
+    """A scene dict without what a resume may change (run length and output
+    cadence, backend and threads)."""
+    d = json.loads(json.dumps(scene_dict))
+    d.pop("run", None)
+    d.pop("name", None)
+    for k in ("arch", "threads"):
+        d.get("numerics", {}).pop(k, None)
+    return d
+
+
+def clear_run_dir(out: Path, overwrite: bool):
+    existing = [name for name in RUN_FILES if (out / name).exists()]
+    if existing and not overwrite:
+        raise RunError(f"{out} already holds a run ({', '.join(existing)}); continue it with "
+                       f"'bladeseg resume {out}', or choose another --out, or pass --overwrite")
+    out.mkdir(parents=True, exist_ok=True)
+    for name in existing:
+        (out / name).unlink()
+    if overwrite:
+        from bladeseg.viz import clear_frames
+        clear_frames(out)
+        for name in RUN_OUTPUTS:
+            if (out / name).exists():
+                (out / name).unlink()
+    snap = out / SNAPSHOTS_DIR
+    if snap.is_dir():
+        for f in snap.glob("pass_*"):
+            f.unlink()
+
+
+def attach_writers(run, writers, frames):
+    for w in writers:
+        run.add_writer(w)
+    if frames and run.scene.run.frames_every:
+        run.enable_frames(**(frames if isinstance(frames, dict) else {}))
+
+
+def report_bed(run):
+    """Log (and keep in ``run.settle``) the settled depth and packing; warn when
+    the depth is off its target by more than :data:`DEPTH_TOLERANCE`."""
+    import warnings
+    sc = run.scene
+    bed = settled_bed_report(sc, run.engine)
+    run.settle.update(bed)
+    rel = bed["depth_relative_error"]
+    depth, phi = bed["measured_depth"], bed["packing_fraction"]
+    run.log(f"settled bed: depth {depth * 1e3:.2f} mm (target h = {sc.h * 1e3:.2f} mm, "
+            f"{rel * 100:+.1f} %), packing fraction {phi:.3f} "
+            f"(target {sc.bed.packing_fraction:g}), measured outside the blade window")
+    if abs(rel) > DEPTH_TOLERANCE:
+        msg = (f"scene {sc.name!r}: measured settled depth {depth * 1e3:.2f} mm is {rel * 100:+.1f} % "
+               f"from the target h = {sc.h * 1e3:.2f} mm (more than {DEPTH_TOLERANCE * 100:g} %); "
+               f"bed.packing_fraction sets the particle count (it is {sc.bed.packing_fraction:g}, "
+               f"measured {phi:.3f})")
+        warnings.warn(msg, UserWarning, stacklevel=4)
+        run.log("WARNING: " + msg)
+
+
+def create_run(cls, scene, out_dir, passes, *, overrides, use_cache, overwrite, progress, console, frames):
+    """See :meth:`bladeseg.sim.run.Run.create`."""
+    from bladeseg.sim.run import default_out_dir
+    if isinstance(scene, str):
+        scene = S.preset(scene)
+    overrides = list(overrides)
+    if passes is not None:
+        overrides.append(f"run.passes={int(passes)}")
+    if overrides:
+        scene = scene.with_overrides(overrides)
+    scene.validate()
+    out = Path(out_dir) if out_dir is not None else default_out_dir(scene)
+    clear_run_dir(out, overwrite)
+    init_runtime(scene)
+    from bladeseg import runtime
+    from bladeseg.sim import settle as prepare
+
+    display = Display(progress, console)
+    scene.to_toml(out / SCENE_FILE)
+    log = RunLog(out, display)
+    with display:
+        log(f"bladeseg run {scene.name} in {out}")
+        log(scene.summary())
+        log(f"one pass = L_z/v_b = {scene.pass_time:.6g} s = round(L_z/(v_b dt)) = {scene.steps_per_pass} "
+            f"steps of dt = {scene.dt:.4g} s; {scene.run.passes} passes")
+        rt = runtime.current()
+        log(f"backend {rt.arch}, precision {rt.precision}, threads {rt.threads or 'default'}")
+        t0 = time.perf_counter()
+        try:
+            engine, report = prepare.settled_engine(scene, use_cache=use_cache, progress=display.settle, log=log)
+        except KeyboardInterrupt:
+            msg = (f"interrupted while settling: nothing recorded yet (a settled bed is cached only "
+                   f"once it is complete); start again with 'bladeseg resume {out}'")
+            log(msg)
+            raise RunInterrupted(msg, checkpointed=False) from None
+        settle = report.to_dict()
+        settle.pop("history", None)
+        settle.update(cache_key=S.settle_cache_key(scene), seconds_to_prepare=time.perf_counter() - t0)
+        if not report.cached:
+            log(f"settled in {report.wall_seconds:.1f} s wall: t = {report.time:.3f} s "
+                f"({report.criterion}), KE/particle = {report.kinetic_energy_per_particle:.3g} J, "
+                f"max overlap {report.max_overlap * 1e3:.4f} mm")
+        run = cls(scene, out, engine, blade_start_step=engine.step_count, passes_done=0, metrics=[],
+                  settle=settle, pass_wall=0.0, pass_steps_timed=0, display=display, log=log)
+        writers = standard_writers(scene)
+        attach_writers(run, writers, frames)
+        report_bed(run)
+        MetricsFile(out).start()
+        wall = 0.0 if report.cached else report.wall_seconds
+        run.record(0, wall_seconds=wall, steps=0 if report.cached else report.steps)
+        run.checkpoint()
+    return run
+
+
+def resume_run(cls, out_dir, passes, *, progress, console, numerics, frames):
+    """See :meth:`bladeseg.sim.run.Run.resume`."""
+    out = Path(out_dir)
+    toml = out / SCENE_FILE
+    if not toml.exists():
+        raise RunError(f"{out} is not a bladeseg run directory (no scene.toml)")
+    scene = S.Scene.from_toml(toml)
+    overrides = {}
+    if passes is not None:
+        overrides["run.passes"] = int(passes)
+    for k, v in (numerics or {}).items():
+        if v is not None:
+            overrides[f"numerics.{k}"] = v
+    if overrides:
+        scene = scene.with_overrides(overrides)
+    ck_path = out / CHECKPOINT_FILE
+    if not ck_path.exists():
+        run = create_run(cls, scene, out, None, overrides=(), use_cache=True, overwrite=True, progress=progress,
+                         console=console, frames=frames)
+        run.log("no checkpoint found: started over from the settled bed")
+        return run
+    meta, state = read_checkpoint(ck_path)
+    a, b = flatten(scene_physics(meta["scene"])), flatten(scene_physics(scene.to_dict()))
+    changed = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+    if changed:
+        raise RunError(f"{toml} differs from the scene the checkpoint was taken with "
+                       f"({', '.join(changed)}); restore it, or start a new run")
+    init_runtime(scene)
+    from bladeseg import runtime
+    from bladeseg.sim import settle as prepare
+
+    display = Display(progress, console)
+    rt = runtime.current()
+    n_done = int(meta["passes_done"])
+    if scene.run.passes < n_done:
+        raise RunError(f"the run has {n_done} passes already; ask for at least that many (--passes)")
+    if scene.steps_per_pass != int(meta["steps_per_pass"]):
+        raise RunError("steps per pass changed since the checkpoint")
+    saved = meta.get("writers", {})
+    writers = standard_writers(scene)
+    notes = []
+    for w in writers:
+        view = CheckpointView(n_done, int(meta["step"]), int(meta["n_records"]), saved.get(w.name, {}).get("state", {}))
+        notes += w.rollback(out, view)
+    rows = read_metrics(out)
+    if len(rows) != int(meta["n_records"]) or (rows and rows[-1]["pass"] != n_done):
+        raise RunError(f"{out / 'metrics.csv'} holds {len(rows)} records ending at pass "
+                       f"{rows[-1]['pass'] if rows else None}; the checkpoint expects {meta['n_records']} "
+                       f"ending at pass {n_done}")
+    from bladeseg.viz import rollback_frames
+    dropped_frames = rollback_frames(out, int(meta["step"]))
+    if dropped_frames:
+        notes.append(f"removed {dropped_frames} frames written after the checkpoint (step {int(meta['step'])})")
+    snap = out / SNAPSHOTS_DIR
+    for tmp in list(out.glob(".*.tmp")) + (list(snap.glob(".*.tmp")) if snap.is_dir() else []):
+        tmp.unlink()
+    engine = prepare.make_engine(scene, state=state, blade_moving=True)
+    if overrides:
+        scene.to_toml(toml)
+    run = cls(scene, out, engine, blade_start_step=meta["blade_start_step"], passes_done=n_done, metrics=rows,
+              settle=meta.get("settle", {}), pass_wall=meta.get("pass_wall", 0.0),
+              pass_steps_timed=meta.get("pass_steps_timed", 0), display=display, log=RunLog(out, display))
+    attach_writers(run, writers, frames)
+    for w in run.writers:
+        if w.name in saved:
+            w.load_state(saved[w.name].get("state", {}))
+            w.trigger.load_state(saved[w.name].get("trigger", {}))
+    saved_rt = meta.get("runtime", {})
+    run.log(f"resumed from checkpoint at pass {n_done}, step {engine.step_count} (t = {engine.time:.6g} s)")
+    if saved_rt and (saved_rt.get("arch"), saved_rt.get("precision"), saved_rt.get("threads")) != \
+            (rt.arch, rt.precision, rt.threads):
+        run.log(f"note: the checkpoint was taken with {saved_rt}, now running {rt.arch}/{rt.precision}/"
+                f"threads {rt.threads}: the continuation is not bit-exact")
+    for note in notes:
+        run.log(note)
+    return run
+
