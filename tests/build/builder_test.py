@@ -1,9 +1,7 @@
-"""Scene description, validation, TOML, presets and the initial-state builder."""
+"""The initial-state builder: species counts, the wall lattice, the blade,
+the insertion grid, the box and meta, determinism and the settle cache key."""
 import math
 import re
-import subprocess
-import sys
-import warnings
 
 import numpy as np
 import pytest
@@ -11,7 +9,6 @@ from scipy.spatial import cKDTree
 
 from bladeseg import kinds as K
 from bladeseg import config as S
-from bladeseg.config import Scene
 
 
 @pytest.fixture(scope="module")
@@ -69,52 +66,6 @@ def test_estimate_counts_match_the_built_particles(tiny_built, demo_built):
             built.count("large"), built.count("small"), built.count("wall"), built.count("blade"))
         assert c.total == len(built)
         assert S.estimate_cost(scene) == c.total * scene.steps_per_pass
-
-
-def test_study_reference_case_size():
-    scene = S.preset("h5.7-r2.5")
-    c = S.estimate_counts(scene)
-    # The LAMMPS peer builds 9459 bed particles at phi = 0.60, so ~9.8k at 0.62.
-    assert 9459 * 0.62 / 0.60 * 0.99 < c.bed < 9459 * 0.62 / 0.60 * 1.01
-    assert 4700 <= c.wall <= 4950
-    assert 14000 <= c.total <= 15200
-    # spec section 4: "about 430 000 steps" per pass at dt = t_c/50
-    assert scene.dt == pytest.approx(1e-5, rel=1e-12)
-    assert scene.steps_per_pass == 433200
-
-
-def test_the_twelve_study_cases():
-    study = [n for n in S.list_presets() if n.startswith("h")]
-    assert study == ["h5.7-r2.5", "h5.7-r5", "h5.7-r8", "h5.7-r10",
-                     "h11-r2.5", "h11-r4", "h11-r5", "h11-r10",
-                     "h16.3-r2.5", "h16.3-r4", "h16.3-r5", "h16.3-r10"]
-    for name in study:
-        scene = S.preset(name)
-        depth, ratio = (float(x) for x in re.fullmatch(r"h([\d.]+)-r([\d.]+)", name).groups())
-        assert scene.h == pytest.approx(depth * 8e-3) and scene.h_b == pytest.approx(scene.h / ratio)
-        assert scene.L_z / scene.h == pytest.approx(6.5 if depth == 16.3 else 9.5)
-        assert scene.L_x == pytest.approx(6 * 8e-3)
-        assert scene.contact.contact_time == 0.5e-3 and scene.numerics.tc_over_dt == 50
-        assert scene.blade.speed == 0.1 and scene.preparation.blade_start_time == 3.0
-        assert 14000 <= S.estimate_counts(scene).total <= 72000
-
-
-def test_small_presets_are_small():
-    assert S.estimate_counts(S.preset("tiny")).total < 700
-    assert S.estimate_cost(S.preset("demo")) < S.estimate_cost(S.preset("h5.7-r2.5")) / 100
-
-
-def test_unknown_preset_suggests_a_name():
-    with pytest.raises(ValueError, match=re.escape("'h5.7-r2.5'")):
-        S.preset("h5.7-r2,5")
-
-
-def test_presets_validate_without_warnings():
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        for name in S.list_presets():
-            S.preset(name).validate()
-            assert S.preset_description(name)
 
 
 # ---------------------------------------------------------------- geometry
@@ -282,151 +233,6 @@ def test_build_is_deterministic_from_seed(tiny, tiny_built):
     assert not np.array_equal(other.kind, tiny_built.kind)
 
 
-# ---------------------------------------------------------------- validation
-
-@pytest.mark.parametrize("override, field", [
-    ("bed.d_large=-8e-3", "bed.d_large"),
-    ("bed.d_small=0", "bed.d_small"),
-    ("bed.d_small=0.01", "bed.d_small"),
-    ("bed.large_fraction=1.5", "bed.large_fraction"),
-    ("bed.large_fraction=-0.1", "bed.large_fraction"),
-    ("bed.polydispersity=0.6", "bed.polydispersity"),
-    ("bed.packing_fraction=0.9", "bed.packing_fraction"),
-    ("bed.density=0", "bed.density"),
-    ("contact.contact_time=0", "contact.contact_time"),
-    ("contact.contact_time=-1e-3", "contact.contact_time"),
-    ("contact.restitution=0", "contact.restitution"),
-    ("contact.restitution=1.2", "contact.restitution"),
-    ("contact.friction=-0.1", "contact.friction"),
-    ("contact.kinematic_mass=heavy", "contact.kinematic_mass"),
-    ("numerics.tc_over_dt=4", "numerics.tc_over_dt"),
-    ("numerics.precision=f16", "numerics.precision"),
-    ("numerics.threads=0", "numerics.threads"),
-    ("blade.height_ratio=1", "blade.height_ratio"),
-    ("blade.height_ratio=0.8", "blade.height_ratio"),
-    ("blade.height_ratio=50", "blade.height_ratio"),
-    ("blade.speed=0", "blade.speed"),
-    ("domain.width_over_dL=2", "domain.width_over_dL"),
-    ("wall.diameter=0", "wall.diameter"),
-    ("preparation.start=soon", "preparation.start"),
-    ("run.passes=-1", "run.passes"),
-    ("seed=-3", "seed"),
-    ("name=a/b", "name"),
-    ("effects.gravity=1", "effects.gravity"),
-    ("seed=1.5", "seed"),
-    ("blade.speed=fast", "blade.speed"),
-    ("bed.d_large=inf", "bed.d_large"),
-])
-def test_bad_inputs_name_the_field(override, field):
-    with pytest.raises(ValueError, match=re.escape(field)):
-        S.preset("h5.7-r2.5").with_overrides([override])
-
-
-def test_dt_limit_is_t_c_over_5():
-    S.preset("tiny").with_overrides(["numerics.tc_over_dt=5"])  # at the limit: fine
-    with pytest.raises(ValueError, match="t_c/5"):
-        S.preset("tiny").with_overrides(["numerics.tc_over_dt=4.9"])
-
-
-def test_width_limit_is_two_cutoff_cells():
-    scene = S.preset("tiny")
-    assert scene.L_x == pytest.approx(2 * (1.1 * 8e-3 + scene.numerics.skin))  # tiny sits at the limit
-    with pytest.raises(ValueError, match="domain.width_over_dL"):
-        scene.with_overrides(["domain.width_over_dL=2.29"])
-    with pytest.raises(ValueError, match="domain.width_over_dL"):
-        scene.with_overrides(["numerics.skin=1e-3"])  # a larger skin widens the minimum
-
-
-def test_all_errors_reported_at_once():
-    with pytest.raises(ValueError) as err:
-        S.preset("tiny").with_overrides(["contact.friction=-1", "contact.restitution=2"])
-    assert "contact.friction" in str(err.value) and "contact.restitution" in str(err.value)
-
-
-def test_short_domain_warns():
-    with pytest.warns(UserWarning, match="domain.length_over_h"):
-        S.preset("tiny").with_overrides(["domain.length_over_h=4"])
-
-
-def test_unsettled_start_warns():
-    with pytest.warns(UserWarning, match="preparation.blade_start_time"):
-        S.preset("h5.7-r2.5").with_overrides(["preparation.blade_start_time=0.2"])
-
-
-# ---------------------------------------------------------------- keys, TOML, overrides
-
-@pytest.mark.parametrize("key, nearest", [
-    ("blade.heigth_ratio", "blade.height_ratio"),
-    ("blade.sped", "blade.speed"),
-    ("height_ratio", "blade.height_ratio"),
-    ("contact.restitutoin", "contact.restitution"),
-    ("sede", "seed"),
-])
-def test_unknown_key_suggests_the_nearest(key, nearest):
-    with pytest.raises(ValueError, match=re.escape(f"did you mean '{nearest}'")):
-        S.preset("tiny").with_overrides([f"{key}=1"])
-
-
-def test_unknown_keys_in_dicts_and_files(tmp_path):
-    with pytest.raises(ValueError, match=re.escape("'blade.speed'")):
-        Scene.from_dict({"blade": {"sped": 0.2}})
-    with pytest.raises(ValueError, match=re.escape("'blade")):
-        Scene.from_dict({"blades": {"speed": 0.2}})
-    path = tmp_path / "bad.toml"
-    path.write_text("[contact]\nfriction = 0.3\nrestitution_ = 0.5\n")
-    with pytest.raises(ValueError, match=re.escape("'contact.restitution'")):
-        Scene.from_toml(path)
-
-
-@pytest.mark.parametrize("name", S.list_presets())
-def test_toml_round_trip_of_presets(name, tmp_path):
-    scene = S.preset(name)
-    path = scene.to_toml(tmp_path / f"{name}.toml")
-    assert Scene.from_toml(path) == scene
-    assert Scene.from_dict(scene.to_dict()) == scene
-
-
-def test_toml_round_trip_of_unusual_values(tmp_path):
-    scene = S.preset("tiny").with_overrides(
-        ["numerics.threads=3", "run.frames_every=0.0123456789012345", 'name="odd_Name-1.5"',
-         "bed.density=2456.000000000001", "contact.normal_clamp=true", "contact.kinematic_mass=sphere"])
-    again = Scene.from_toml(scene.to_toml(tmp_path / "s.toml"))
-    assert again == scene and again.run.frames_every == 0.0123456789012345 and again.numerics.threads == 3
-    text = (tmp_path / "s.toml").read_text()
-    assert "[numerics]" in text and "threads = 3" in text
-    unset = Scene.from_toml(S.preset("tiny").to_toml(tmp_path / "t.toml"))
-    assert unset.numerics.threads is None and unset.run.frames_every is None
-
-
-def test_partial_toml_takes_defaults(tmp_path):
-    path = tmp_path / "p.toml"
-    path.write_text('name = "mine"\n[blade]\nheight_ratio = 5\n[numerics]\nprecision = "f32"\n')
-    scene = Scene.from_toml(path)
-    assert scene == Scene(name="mine", blade=S.BladeSpec(height_ratio=5.0),
-                          numerics=S.NumericsSpec(precision="f32"))
-    assert isinstance(scene.blade.height_ratio, float)
-
-
-def test_overrides():
-    base = S.preset("h5.7-r2.5")
-    scene = base.with_overrides(["blade.height_ratio=5", "seed=3", "numerics.precision=f32",
-                                 "run.frames_every=0.05", "blade.speed=1", 'name="b"'])
-    assert scene.blade.height_ratio == 5.0 and scene.h_b == pytest.approx(base.h / 5)
-    assert scene.seed == 3 and scene.numerics.precision == "f32" and scene.run.frames_every == 0.05
-    assert scene.blade.speed == 1.0 and isinstance(scene.blade.speed, float) and scene.name == "b"
-    assert base.blade.height_ratio == 2.5 and base.seed == 0  # the original is untouched
-    assert scene.with_overrides(["run.frames_every=none"]).run.frames_every is None
-    assert base.with_overrides({"blade.height_ratio": 4}).blade.height_ratio == 4.0
-    with pytest.raises(ValueError, match="key=value"):
-        base.with_overrides(["blade.height_ratio"])
-    with pytest.raises(ValueError, match="section"):
-        base.with_overrides(["blade=3"])
-    with pytest.raises(ValueError, match="contact.friction"):
-        base.with_overrides(["contact.friction=none"])
-
-
-# ---------------------------------------------------------------- cache key, derived
-
 def test_settle_cache_key():
     base = S.preset("h5.7-r2.5")
     key = S.settle_cache_key(base)
@@ -443,26 +249,3 @@ def test_settle_cache_key():
     # without a blade its height cannot matter
     off = base.with_overrides(["blade.enabled=false"])
     assert S.settle_cache_key(off) == S.settle_cache_key(off.with_overrides(["blade.height_ratio=5"]))
-
-
-def test_derived_quantities():
-    scene = S.preset("h11-r4")
-    assert scene.h == pytest.approx(11 * 8e-3) and scene.h_b == pytest.approx(0.022)
-    assert scene.L_z == pytest.approx(9.5 * 0.088) and scene.pass_time == pytest.approx(8.36)
-    assert scene.d_mean == pytest.approx(6e-3) and scene.wall_top == 2.2e-3
-    c = scene.contact
-    assert c.kn_per_meff == pytest.approx((math.pi / 0.5e-3) ** 2 + (math.log(0.8) / 0.5e-3) ** 2)
-    assert c.kt_per_meff == pytest.approx(2 / 7 * c.kn_per_meff)
-    assert scene.inertial_scaling == pytest.approx(
-        math.sqrt(9.8 * 0.088 ** 5) / (0.1 * 0.022 * 6e-3))
-    assert scene.rest_kinetic_energy_joules == pytest.approx(1e-4 * scene.mean_particle_mass * 9.8 * 6e-3)
-
-
-def test_arch_choices_mirror_the_runtime():
-    from bladeseg import runtime
-    assert set(S.ARCHES) == set(runtime.ARCHES) and set(S.PRECISIONS) == set(runtime.PRECISIONS)
-
-
-def test_module_does_not_import_taichi():
-    code = "import sys, bladeseg.scene; assert 'taichi' not in sys.modules"
-    subprocess.run([sys.executable, "-c", code], check=True, cwd=str(__import__("pathlib").Path(__file__).parents[1]))
