@@ -19,8 +19,8 @@ _LAZY = {
     "run_scene": "sim.run", "Run": "sim.run", "RunError": "sim.run", "RunInterrupted": "sim.run",
     "read_metrics": "sim.run", "read_profiles": "sim.run", "refit": "sim.run",
     "Scene": "config", "preset": "config", "list_presets": "config",
-    "FrameWriter": "viz.frames", "current_frame": "viz.frames", "NotebookWatcher": "viz.frames",
-    "write_run_movie": "viz.frames", "show": "viz.renderer", "FrameRenderer": "viz.renderer",
+    "FrameWriter": "viz.frames", "current_frame": "viz.notebook", "NotebookWatcher": "viz.notebook",
+    "write_run_movie": "viz.movie", "show": "viz.renderer", "FrameRenderer": "viz.renderer",
 }
 
 __all__ = ["__version__", *_LAZY]

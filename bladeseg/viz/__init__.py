@@ -1,0 +1,40 @@
+"""Rendering, frames, movies and the live viewer.
+
+Names are imported lazily (``import bladeseg.viz`` starts no Taichi):
+:class:`FrameRenderer`, :func:`show`, :func:`png_bytes` (:mod:`.renderer`);
+:class:`FrameWriter`, :func:`read_index`, :func:`clear_frames`,
+:func:`rollback_frames` (:mod:`.frames`); :class:`MovieWriter`,
+:func:`write_movie`, :func:`write_run_movie`, :func:`run_frame_paths`
+(:mod:`.movie`); :class:`NotebookWatcher`, :func:`current_frame`
+(:mod:`.notebook`); :func:`snapshot_frames`, :func:`snapshot_paths`
+(:mod:`.snapshots`).
+
+Modules: ``camera`` (camera, layout, framing), ``colours``, ``ggui`` (GGUI
+backend, window pool), ``raster`` (numpy fallback), ``overlays`` (text,
+legend, scale bar, blade marker), ``renderer``, ``run_view`` (what a run's
+frame shows), ``frames``, ``snapshots``, ``movie``, ``notebook``, ``live``
+(the viewer window), ``benchmark``.
+"""
+_LAZY = {
+    "FrameRenderer": "renderer", "show": "renderer", "png_bytes": "renderer",
+    "FrameWriter": "frames", "read_index": "frames", "clear_frames": "frames", "rollback_frames": "frames",
+    "MovieWriter": "movie", "write_movie": "movie", "write_run_movie": "movie", "run_frame_paths": "movie",
+    "NotebookWatcher": "notebook", "current_frame": "notebook",
+    "snapshot_frames": "snapshots", "snapshot_paths": "snapshots",
+}
+
+__all__ = list(_LAZY)
+
+
+def __getattr__(name):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'bladeseg.viz' has no attribute {name!r}")
+    import importlib
+    value = getattr(importlib.import_module(f"bladeseg.viz.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -1,7 +1,11 @@
-"""Movies from rendered frames: MP4 (H.264 through imageio-ffmpeg) or GIF.
+"""Movies from rendered frames: MP4 (H.264 through imageio-ffmpeg) or GIF;
+a run's movie from its frames or snapshots; the run's movie writer.
 
     from bladeseg.viz.movie import frames_from_dir, write_movie
     write_movie(frames_from_dir("outputs/run/frames"), "outputs/run/movie.mp4", fps=20)
+
+:func:`write_run_movie` makes ``RUN_DIR/movie.mp4`` (``bladeseg movie``);
+:class:`MovieWriter` does so at the end of a run that wrote frames.
 
 Frames may be image arrays (H, W, 3|4, uint8 or floats in [0, 1]) or image
 file paths, in any mix, and are streamed: an MP4 of any length is written
@@ -12,9 +16,19 @@ from __future__ import annotations
 
 import os
 import re
+import time
 from pathlib import Path
 
 import numpy as np
+
+from bladeseg.sim.triggers import Never
+from bladeseg.sim.writer import Writer
+from bladeseg.viz.frames import FRAME_PATTERN, FRAMES_DIR
+from bladeseg.viz.run_view import DEFAULT_WIDTH
+from bladeseg.viz.snapshots import run_name, snapshot_frames, snapshot_paths
+
+__all__ = ["MP4_SUFFIXES", "GIF_SUFFIXES", "frames_from_dir", "even_size", "write_movie", "run_frame_paths",
+           "write_run_movie", "MovieWriter"]
 
 MP4_SUFFIXES = (".mp4", ".m4v", ".mov", ".mkv")
 GIF_SUFFIXES = (".gif",)
@@ -143,3 +157,77 @@ def _write_gif(frames, path, fps, loop) -> int:
     # Pillow merges identical consecutive frames into one shown longer: count what was stored.
     with Image.open(path) as written:
         return int(getattr(written, "n_frames", 1))
+
+
+# ---------------------------------------------------------------------------- a run's movie
+
+def run_frame_paths(run_dir) -> list[Path]:
+    """The run's frame PNGs (``frames/frame_NNNNNN.png``) in order."""
+    directory = Path(run_dir) / FRAMES_DIR
+    if not directory.is_dir():
+        return []
+    return frames_from_dir(directory, FRAME_PATTERN)
+
+
+def write_run_movie(run_dir, out=None, *, fps=20, size=None, source="auto", gif=False, mode="side",
+                    color_by="species", backend="auto") -> dict:
+    """``movie.mp4`` (and ``movie.gif`` with ``gif``) in ``run_dir`` from its
+    frames (``source="frames"``), its snapshots rendered on the fly
+    (``"snapshots"``), or frames when it has them (``"auto"``). ``size``:
+    (width, height) of the movie (default: the frames' own). Returns
+    ``{"source", "frames", "paths"}``."""
+    run_dir = Path(run_dir)
+    out = Path(out) if out is not None else run_dir / "movie.mp4"
+    frames = run_frame_paths(run_dir) if source in ("auto", "frames") else []
+    if source == "frames" and not frames:
+        raise FileNotFoundError(f"{run_dir} has no frames ({run_dir / FRAMES_DIR}); run with --frames-every, "
+                                f"or make the movie from the snapshots (--from snapshots)")
+    used = "frames" if frames else "snapshots"
+    if used == "snapshots" and not snapshot_paths(run_dir):
+        raise FileNotFoundError(f"{run_dir} has neither frames nor snapshots (not a bladeseg run directory?)")
+    name = run_name(run_dir)
+
+    def source_frames():
+        if used == "frames":
+            return iter(frames)
+        width, height = (size[0], size[1]) if size else (DEFAULT_WIDTH, None)
+        return snapshot_frames(run_dir, width=width, height=height, mode=mode, color_by=color_by,
+                               backend=backend, label=name)
+
+    paths = []
+    count = write_movie(source_frames(), out, fps=fps, size=size)
+    paths.append(out)
+    if gif:
+        gif_path = out.with_suffix(".gif")
+        write_movie(source_frames(), gif_path, fps=fps, size=size)
+        paths.append(gif_path)
+    return {"source": used, "frames": count, "paths": paths}
+
+
+class MovieWriter(Writer):
+    """Assembles ``movie.mp4`` (and ``movie.gif`` with ``gif``) from the run's
+    frames when :meth:`Run.run` ends, unless it was interrupted or the run
+    directory has no frames. Its trigger is :class:`~bladeseg.sim.triggers.Never`:
+    it writes nothing while the run advances."""
+
+    name = "movie"
+
+    def __init__(self, fps=20, gif=False):
+        super().__init__(Never())
+        if not fps > 0:
+            raise ValueError(f"fps must be positive, got {fps!r}")
+        self.fps, self.gif = fps, bool(gif)
+
+    def write(self, run, moment, record) -> None:
+        """Nothing: the movie is made in :meth:`finish`."""
+
+    def finish(self, run, interrupted: bool) -> None:
+        if interrupted or not run_frame_paths(run.out_dir):
+            return
+        t0 = time.perf_counter()
+        result = write_run_movie(run.out_dir, fps=self.fps, source="frames", gif=self.gif)
+        run.log(f"movie: {result['paths'][0].name} from {result['frames']} frames at "
+                f"{self.fps} fps ({time.perf_counter() - t0:.1f} s)")
+
+    def __repr__(self):
+        return f"MovieWriter(fps={self.fps}{', gif=True' if self.gif else ''})"

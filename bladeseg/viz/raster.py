@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["rasterise_spheres", "NumpyBackend"]
+
 # Bound on the candidate pixels processed in one numpy pass (a few arrays of this size).
 _MAX_CANDIDATES_PER_PASS = 2_000_000
 
@@ -121,3 +123,18 @@ def _group_fragments(members, offsets, col, row, depth, r_px, radii, width, heig
     owner = members[k]
     surface_depth = depth[owner] - radii[owner] * n_z
     return pixel, surface_depth, owner, u[k, xx], v[k, yy], n_z
+
+
+class NumpyBackend:
+    """The numpy backend of :class:`bladeseg.viz.renderer.FrameRenderer`."""
+
+    name = "numpy"
+
+    def __init__(self, width, height):
+        self.width, self.height = int(width), int(height)
+
+    def draw(self, camera, centres, radii, colours, background, ambient):
+        return rasterise_spheres(camera, centres, radii, colours, background, ambient)
+
+    def close(self):
+        pass

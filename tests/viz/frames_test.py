@@ -1,5 +1,8 @@
 """Frames during runs, their rollback on resume, render/movie commands, notebook helpers.
 
+Every test here but the last two goes through :class:`bladeseg.sim.run.Run`
+(the writers alone are tested in writers_test.py).
+
 Runs use the ``tiny`` preset with ``frames_every = 0.05`` s (4
 frames per 0.2 s pass, 9 over two passes), 320 px wide frames, and the
 settled-bed cache in a temporary directory.
@@ -13,13 +16,14 @@ import numpy as np
 import pytest
 
 from bladeseg import cli
+from bladeseg.viz import benchmark, camera, notebook
 from bladeseg.viz import frames as F
 from bladeseg.viz import renderer as render
 from bladeseg.sim import run as R
 from bladeseg import config as S
 
 pytestmark = pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning")
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 FRAMES = {"width": 320}
 EVERY = 0.05
 
@@ -165,13 +169,13 @@ def test_render_command_writes_renders(with_frames, capsys):
 
 def test_current_frame_and_notebook_watcher(with_frames, capsys):
     run = with_frames["run"]
-    image = F.current_frame(run, width=320, backend="numpy")
+    image = notebook.current_frame(run, width=320, backend="numpy")
     assert image.shape[1] == 320 and image.dtype == np.uint8
     assert run.current_frame(width=320, backend="numpy").shape == image.shape
-    watcher = F.NotebookWatcher(width=320, keep=True)
+    watcher = notebook.NotebookWatcher(width=320, keep=True)
     watcher(run, run.metrics[-1])           # no IPython kernel here: prints the line
     assert "pass 2: Y_CM =" in capsys.readouterr().out and len(watcher.frames) == 1
-    engine_frame = F.current_frame(run.engine, run.scene, width=320, backend="numpy")
+    engine_frame = notebook.current_frame(run.engine, run.scene, width=320, backend="numpy")
     assert engine_frame.shape[1] == 320
 
 
@@ -187,13 +191,13 @@ def test_overwrite_clears_frames_and_movie(tmp_path):
 
 
 def test_fitted_framing_and_demo_frames():
-    bed = render.plausible_bed(3000, box=(0.024, 0.13, 0.228))
-    low, high = render.fit_y_range(bed["position"], bed["radius"], bed["kind"], bed["box"])
+    bed = benchmark.plausible_bed(3000, box=(0.024, 0.13, 0.228))
+    low, high = camera.fit_y_range(bed["position"], bed["radius"], bed["kind"], bed["box"])
     free = bed["kind"] < 2
     top = (bed["position"][:, 1] + bed["radius"])[free].max()
     largest = 2 * bed["radius"][free].max()
-    assert low == 0.0 and high == pytest.approx(max(render.BED_HEADROOM * top, top + 2 * largest))
-    height = render.side_view_height(1280, bed["box"], (low, high))
+    assert low == 0.0 and high == pytest.approx(max(camera.BED_HEADROOM * top, top + 2 * largest))
+    height = camera.side_view_height(1280, bed["box"], (low, high))
     assert height % 2 == 0 and 300 < height < 720
     with render.FrameRenderer(1280, height, backend="numpy", y_range=(low, high)) as r:
         r.render(bed["position"], bed["radius"], bed["kind"], bed["box"])

@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 from bladeseg import kinds as K
-from bladeseg.viz import renderer as render
+from bladeseg.viz import colours
 
 XVFB = shutil.which("Xvfb")
-VIEW = [sys.executable, "-m", "bladeseg.cli", "view", "--preset", "tiny", "--threads", "2"]
+VIEW = [sys.executable, "-m", "bladeseg", "view", "--preset", "tiny", "--threads", "2"]
 
 
 @pytest.fixture(scope="module")
@@ -51,14 +51,14 @@ def _env(tmp_path, display=None):
     env.pop("WAYLAND_DISPLAY", None)
     if display:
         env["DISPLAY"] = display
-    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parents[1]), env.get("PYTHONPATH", "")])
+    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parents[2]), env.get("PYTHONPATH", "")])
     return env
 
 
 def _classes(image):
-    palette = {name: np.array(render.SPECIES_RGB[code]) * 255 for name, code in
+    palette = {name: np.array(colours.SPECIES_RGB[code]) * 255 for name, code in
                (("large", K.LARGE), ("small", K.SMALL), ("wall", K.WALL), ("blade", K.BLADE))}
-    palette["background"] = np.array(render.BACKGROUND_RGB) * 255
+    palette["background"] = np.array(colours.BACKGROUND_RGB) * 255
     pixels = image.reshape(-1, 3).astype(float)
     names = list(palette)
     distance = np.stack([np.linalg.norm(pixels - palette[n], axis=1) for n in names], axis=1)

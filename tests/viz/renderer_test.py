@@ -1,4 +1,4 @@
-"""Renderer and movie tests on small frames (320 x 180).
+"""Renderer tests on small frames (320 x 180) (movies: movie_test.py).
 
 A hand-placed scene in a small box is rendered and the pixel at each sphere's
 projected centre is classified by colour: large blue, small gold, blade red,
@@ -11,18 +11,18 @@ import os
 import subprocess
 import sys
 import textwrap
+import types
 from pathlib import Path
 
-import imageio.v2 as imageio_v2
 import imageio.v3 as iio
 import numpy as np
 import pytest
 
 from bladeseg import kinds as K
-from bladeseg.viz import movie
+from bladeseg.viz import benchmark, colours, ggui, overlays
 from bladeseg.viz import renderer as render
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 W, H = 320, 180
 BOX = (0.02, 0.03, 0.08)          # L_x, L_y, L_z [m]
 L, S, WALL, BLADE = K.LARGE, K.SMALL, K.WALL, K.BLADE
@@ -64,9 +64,9 @@ EXPECTED = [
 ]
 
 PALETTE = {
-    "large": render.SPECIES_RGB[L], "small": render.SPECIES_RGB[S],
-    "wall": render.SPECIES_RGB[WALL], "blade": render.SPECIES_RGB[BLADE],
-    "background": render.BACKGROUND_RGB,
+    "large": colours.SPECIES_RGB[L], "small": colours.SPECIES_RGB[S],
+    "wall": colours.SPECIES_RGB[WALL], "blade": colours.SPECIES_RGB[BLADE],
+    "background": colours.BACKGROUND_RGB,
 }
 _NAMES = list(PALETTE)
 _COLOURS = np.array([PALETTE[n] for n in _NAMES]) * 255.0
@@ -89,7 +89,7 @@ def classes_at(renderer, image, points):
 
 
 def ggui_reason():
-    return render.ggui_unavailable_reason()
+    return ggui.ggui_unavailable_reason()
 
 
 needs_ggui = pytest.mark.skipif(ggui_reason() is not None,
@@ -246,7 +246,7 @@ def test_overlays_drawn_in_their_places(backend):
         assert abs(0.5 * (x0 + x1) - blade_col) <= 1.5
         assert y0 < layout.bed_box[1] and y1 > layout.bed_box[3]
         marker_px = image[y0:y1, x0:x1].reshape(-1, 3)
-        assert np.any(np.all(marker_px == render.MARKER_RGB, axis=1))
+        assert np.any(np.all(marker_px == colours.MARKER_RGB, axis=1))
         # Dark text pixels in the status line, and the scale bar is 10 mm long.
         assert (image[layout.text_box[1]:layout.text_box[3], layout.text_box[0]:layout.text_box[2]]
                 < 80).all(axis=2).sum() > 20
@@ -256,9 +256,9 @@ def test_overlays_drawn_in_their_places(backend):
 
 
 def test_overlay_text_content():
-    assert render.overlay_text(dict(pass_number=7, time=12.5, y_cm_index=0.321)) == \
+    assert overlays.overlay_text(dict(pass_number=7, time=12.5, y_cm_index=0.321)) == \
         "pass 7   t = 12.50 s   Y_CM = 0.321"
-    assert render.overlay_text({}) == ""
+    assert overlays.overlay_text({}) == ""
     with pytest.raises(ValueError, match="unknown overlay"):
         render.FrameRenderer(W, H, backend="numpy").render(POSITION, RADIUS, KIND, BOX,
                                                            overlays=dict(pass_numbr=1))
@@ -317,7 +317,7 @@ def test_ggui_reuses_window_and_grows_fields(ggui_side):
     assert first_capacity >= len(KIND)
     frames = ggui_side.timing.frames
     # A later frame with other content shows only that content (nothing accumulates) ...
-    many = render.plausible_bed(first_capacity + 500, box=BOX, d_large=0.004, d_small=0.002,
+    many = benchmark.plausible_bed(first_capacity + 500, box=BOX, d_large=0.004, d_small=0.002,
                                 d_wall=0.0011, blade_z=0.03)
     crowded = ggui_side.render(many["position"], many["radius"], many["kind"], BOX)
     assert backend.window is window and backend.capacity > first_capacity
@@ -363,10 +363,23 @@ def test_render_snapshot_file(tmp_path):
 
 
 def test_show_displays_png_inline(monkeypatch, numpy_side):
-    display_module = pytest.importorskip("IPython.display")
+    """IPython is not a dependency: a stand-in ``IPython.display`` (its
+    ``Image`` keeps ``data``, ``display`` records what it is given) exercises
+    the inline path whether or not IPython is installed."""
+    display_module = types.ModuleType("IPython.display")
+
+    class Image:
+        def __init__(self, data=None, format=None):
+            self.data, self.format = data, format
+
+    display_module.Image = Image
+    ipython_module = types.ModuleType("IPython")
+    ipython_module.display = display_module
+    monkeypatch.setitem(sys.modules, "IPython", ipython_module)
+    monkeypatch.setitem(sys.modules, "IPython.display", display_module)
     image = numpy_side.render(POSITION, RADIUS, KIND, BOX)
     shown = []
-    monkeypatch.setattr(display_module, "display", lambda obj: shown.append(obj))
+    monkeypatch.setattr(display_module, "display", lambda obj: shown.append(obj), raising=False)
     assert render.show(image) is None
     assert len(shown) == 1 and np.array_equal(iio.imread(shown[0].data)[:, :, :3], image)
 
@@ -378,48 +391,6 @@ def test_show_without_ipython_returns_png(monkeypatch, capsys, numpy_side):
     data = render.show(image)
     assert np.array_equal(iio.imread(data)[:, :, :3], image)
     assert "IPython is not installed" in capsys.readouterr().err
-
-
-def test_write_movie_mp4_and_gif(tmp_path):
-    # Odd-sized frames of known grey levels.
-    frames = [np.full((91, 161, 3), 40 * i, np.uint8) for i in range(5)]
-    mp4 = tmp_path / "m.mp4"
-    assert movie.write_movie(frames, mp4, fps=10) == 5
-    reader = imageio_v2.get_reader(mp4, format="FFMPEG")
-    assert reader.count_frames() == 5
-    assert reader.get_meta_data()["size"] == (162, 92)           # padded to even
-    assert abs(reader.get_meta_data()["fps"] - 10) < 1e-6
-    for i in range(5):
-        assert abs(reader.get_data(i).mean() - 40 * i) < 6
-    reader.close()
-    resized = tmp_path / "r.mp4"
-    assert movie.write_movie(iter(frames), resized, size=(101, 51)) == 5
-    reader = imageio_v2.get_reader(resized, format="FFMPEG")
-    assert reader.get_meta_data()["size"] == (100, 50) and reader.count_frames() == 5
-    reader.close()
-    gif = tmp_path / "m.gif"
-    assert movie.write_movie(frames, gif, fps=10) == 5
-    stack = iio.imread(gif, index=None)
-    assert stack.shape[:3] == (5, 91, 161)
-    assert abs(stack[3][..., :3].mean() - 120) < 3
-    with pytest.raises(ValueError, match="no frames"):
-        movie.write_movie([], tmp_path / "empty.mp4")
-
-
-def test_frames_from_dir_numeric_order_and_movie_from_pngs(tmp_path, numpy_side):
-    frames_dir = tmp_path / "frames"
-    for i in (10, 2, 1):
-        pos = POSITION.copy()
-        pos[KIND == BLADE, 2] = 0.005 * i
-        numpy_side.save(frames_dir / f"frame_{i}.png", pos, RADIUS, KIND, BOX)
-    (frames_dir / "notes.txt").write_text("not a frame")
-    paths = movie.frames_from_dir(frames_dir)
-    assert [p.name for p in paths] == ["frame_1.png", "frame_2.png", "frame_10.png"]
-    out = tmp_path / "from_dir.mp4"
-    assert movie.write_movie(frames_dir, out, fps=5) == 3
-    reader = imageio_v2.get_reader(out, format="FFMPEG")
-    assert reader.count_frames() == 3 and reader.get_meta_data()["size"] == (W, H)
-    reader.close()
 
 
 def _run_python(code, cwd, env=None, timeout=120):

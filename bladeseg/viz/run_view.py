@@ -1,0 +1,104 @@
+"""What a frame of a run shows: the overlays read from the current state (pass,
+time, ``Y_CM`` outside the fixed blade window, the blade's z), the run's
+reference state (the settled bed, N = 0) and the framing all its frames share.
+
+``Y_CM`` of a frame is computed on the current state outside the fixed window
+``[blade_z - L_z/20, blade_z + L_z/10]`` (the per-pass records use the window
+detected from the surface bump, so values at pass ends may differ slightly
+from ``metrics.csv``). All frames of a run share one framing: the y range is
+:func:`bladeseg.viz.camera.fit_y_range` of the settled bed (the N = 0
+snapshot), with room for the bump the blade raises, and the frame height fits
+that strip (:func:`bladeseg.viz.camera.side_view_height`).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from bladeseg import analysis as A
+from bladeseg import kinds as K
+from bladeseg.space import wrap_periodic
+from bladeseg.viz.camera import fit_y_range, side_view_height
+
+__all__ = ["DEFAULT_WIDTH", "BUMP_ROOM", "blade_z_of", "current_segregation_index", "overlays_for",
+           "scene_box", "reference_state", "framing"]
+
+DEFAULT_WIDTH = 1280
+FIXED_BEHIND_FRACTION = 1.0 / 20.0
+FIXED_AHEAD_FRACTION = 1.0 / 10.0
+
+BUMP_ROOM = 1.5
+"""Frames of a run show y up to at least wall_top + h + BUMP_ROOM * h_b (the
+bump the blade raises; measured on the demo: up to about h + 1.2 h_b)."""
+
+
+def blade_z_of(particles, L_z) -> float:
+    """z [m] of the first blade sphere, folded into [0, L_z); NaN without a blade."""
+    blade = particles.kind == K.BLADE
+    if not blade.any():
+        return math.nan
+    return float(wrap_periodic(particles.position[blade, 2], L_z)[0])
+
+
+def current_segregation_index(particles, scene, blade_z=None) -> float:
+    """Y_CM of a state outside the fixed blade window (cheap: no surface
+    detection); NaN when a species is missing from the region."""
+    if blade_z is None:
+        blade_z = blade_z_of(particles, scene.L_z)
+    mask = None
+    if scene.has_blade and math.isfinite(blade_z):
+        region = A.fixed_blade_region(blade_z, scene.L_z, FIXED_BEHIND_FRACTION * scene.L_z,
+                                      FIXED_AHEAD_FRACTION * scene.L_z)
+        mask = region.outside(particles.position)
+    try:
+        return A.segregation_index(particles.position, particles.radius, particles.kind,
+                                   scene.wall_top, mask).segregation_index
+    except ValueError:
+        return math.nan
+
+
+def overlays_for(particles, scene, *, time_s, step, blade_start_step=None, steps_per_pass=None,
+                 label=None) -> dict:
+    """The overlay dict of a frame: label, pass (completed), time, Y_CM, blade z."""
+    blade_z = blade_z_of(particles, scene.L_z)
+    overlays = dict(time=float(time_s), y_cm_index=current_segregation_index(particles, scene, blade_z))
+    if not math.isfinite(overlays["y_cm_index"]):
+        overlays.pop("y_cm_index")
+    if blade_start_step is not None and steps_per_pass:
+        overlays["pass_number"] = max(0, (int(step) - int(blade_start_step)) // int(steps_per_pass))
+    if math.isfinite(blade_z):
+        overlays["blade_z"] = blade_z
+    if label:
+        overlays["label"] = label
+    return overlays
+
+
+def scene_box(scene) -> tuple:
+    """(L_x, L_y, L_z) [m] of a scene's periodic box, as the renderer takes it."""
+    return (scene.L_x, scene.ly, scene.L_z)
+
+
+def reference_state(run_dir) -> Optional[dict]:
+    """The N = 0 snapshot of a run directory (position, radius, kind, box), or None."""
+    path = Path(run_dir) / "snapshots" / "pass_0000.npz"
+    if not path.exists():
+        return None
+    with np.load(path) as z:
+        return {k: z[k] for k in ("position", "radius", "kind", "box") if k in z.files}
+
+
+def framing(position, radius, kind, box, width=DEFAULT_WIDTH, height=None, mode="side", scene=None):
+    """(y_range, (width, height)) shared by all frames of a run: the y range
+    fitted to this (settled) state (:func:`bladeseg.viz.camera.fit_y_range`), with
+    room for the blade's bump when ``scene`` is given; a side view's height
+    fits the strip (None), a perspective view is 16:9 unless given."""
+    y_range = fit_y_range(position, radius, kind, box)
+    if scene is not None and scene.has_blade:
+        top = min(float(box[1]), scene.wall_top + scene.h + BUMP_ROOM * scene.h_b)
+        y_range = (y_range[0], max(y_range[1], top))
+    if height is None:
+        height = side_view_height(width, box, y_range) if mode == "side" else int(width) * 9 // 16
+    return y_range, (int(width), int(height) + int(height) % 2)
