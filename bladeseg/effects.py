@@ -11,6 +11,10 @@ from dataclasses import asdict, dataclass, fields
 
 @dataclass(frozen=True)
 class Effects:
+    """The engine's compile-time physics switches. The configuration is the
+    scene's :class:`bladeseg.config.EffectsSpec`; from a scene, build them with
+    :func:`bladeseg.build.engine_inputs.engine_inputs` (``kinematic`` is on
+    when the scene has a wall or a blade)."""
     gravity: bool = True
     friction: bool = True     # tangential spring with history + Coulomb limit
     rotation: bool = True     # angular velocities and torques
