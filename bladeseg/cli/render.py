@@ -77,7 +77,8 @@ def main(argv=None) -> int:
         return args.handler(args)
     except UsageError as err:
         message = str(err)
-        prefix = f"bladeseg {command}: "
-        print(f"{prefix}error: {one_line(message[len(prefix):] if message.startswith(prefix) else message)}",
-              file=sys.stderr)
+        for prefix in (f"bladeseg {command}: ", "bladeseg: "):
+            if message.startswith(prefix):
+                message = message[len(prefix):]
+        print(f"bladeseg {command}: error: {message}", file=sys.stderr)
         return EXIT_USAGE
