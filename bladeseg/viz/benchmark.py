@@ -91,7 +91,7 @@ def benchmark(n_total=14_500, width=1280, height=720, frames=10, backends=("ggui
 
 def main(argv=None):
     import argparse
-    parser = argparse.ArgumentParser(prog="python -m bladeseg.render", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m bladeseg.viz.benchmark", description=__doc__.split("\n")[0])
     parser.add_argument("snapshot", nargs="?", help="npz snapshot to render")
     parser.add_argument("out", nargs="?", help="output PNG")
     parser.add_argument("--benchmark", action="store_true", help="time both backends")
