@@ -15,13 +15,12 @@ that is off is not compiled and its fields do not exist.
 """
 import taichi as ti
 
+from bladeseg.config.sections import TANGENTIAL_RATIO  # k_t/k_n = gamma_t/gamma_n, one home
 from bladeseg.kinds import FIRST_KINEMATIC
 
 from .contact import (effective_mass, normal_force, rotate_history,
                       surface_relative_velocity, tangential_force)
 from .space import minimum_image
-
-TANGENTIAL_RATIO = 2.0 / 7.0
 
 
 @ti.func

@@ -30,7 +30,8 @@ class ArgumentParser(argparse.ArgumentParser):
 def one_line(message) -> str:
     """A (possibly multi-line) message as one line."""
     lines = [part.strip() for part in str(message).splitlines() if part.strip()]
-    return "; ".join(line.lstrip("- ") for line in lines) if lines else "unknown error"
+    # drop list bullets ("- item"), keep flags ("--size ...")
+    return "; ".join(line[2:] if line.startswith("- ") else line for line in lines) if lines else "unknown error"
 
 
 def add_scene_flags(p):

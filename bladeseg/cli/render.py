@@ -57,28 +57,3 @@ def run(args) -> int:
     print(f"wrote {len(written)} frame{'s' if len(written) != 1 else ''} into {written[0].parent}")
     return 0
 
-
-def main(argv=None) -> int:
-    """``bladeseg (render|movie|view) ...`` on its own parser tree, for a
-    command line that hands these subcommands their arguments unparsed."""
-    import sys
-    from bladeseg.cli import movie, view
-    from bladeseg.cli.common import EXIT_USAGE, ArgumentParser
-    argv = list(sys.argv[1:] if argv is None else argv)
-    parser = ArgumentParser(prog="bladeseg")
-    sub = parser.add_subparsers(dest="command", parser_class=ArgumentParser)
-    for module in (sys.modules[__name__], movie, view):
-        module.register(sub)
-    command = argv[0] if argv else "render"
-    try:
-        args = parser.parse_args(argv)
-        if not getattr(args, "handler", None):
-            raise UsageError("usage: bladeseg (render|movie|view) ...")
-        return args.handler(args)
-    except UsageError as err:
-        message = str(err)
-        for prefix in (f"bladeseg {command}: ", "bladeseg: "):
-            if message.startswith(prefix):
-                message = message[len(prefix):]
-        print(f"bladeseg {command}: error: {message}", file=sys.stderr)
-        return EXIT_USAGE

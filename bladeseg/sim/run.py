@@ -190,11 +190,14 @@ class Run:
         from bladeseg.viz import FrameWriter, MovieWriter
         if not self.scene.run.frames_every:
             raise RunError("enable_frames needs run.frames_every (simulated seconds between frames)")
+        from bladeseg.viz.frames import frames_trigger
         self.remove_writer("frames")
         self.remove_writer("movie")
-        trigger = EverySimSeconds(self.scene.run.frames_every, self.scene.dt)
-        trigger.start_at(self.blade_start_step if self.passes_done == 0 else None)
-        writer = self.add_writer(FrameWriter(trigger, **options))
+        trigger = frames_trigger(self.scene, self.blade_start_step if self.passes_done == 0 else None)
+        # frames before the user's frame callbacks, as a callback may stop the run
+        callbacks = self.writer("frame_callbacks")
+        index = self.writers.index(callbacks) if callbacks is not None else None
+        writer = self.add_writer(FrameWriter(trigger, **options), index=index)
         self.add_writer(MovieWriter(fps=self.movie_fps))
         return writer
 
@@ -312,6 +315,7 @@ class Run:
         for w in list(self.writers):
             if w.trigger(moment):
                 w.write(self, moment, record)
+                w.trigger.fired(moment)
 
     def record(self, n: int, wall_seconds: float, steps: int) -> dict:
         """Measure the state as the record of pass ``n`` and fire the pass-end writers."""

@@ -61,6 +61,11 @@ class Trigger:
         loop stops there), or None when it does not fire on steps."""
         return None
 
+    def fired(self, moment: Moment) -> None:
+        """Called once the writer's output for ``moment`` is written: a schedule
+        moves on only then, so output interrupted while being written (Ctrl-C
+        inside a writer) is written again after a resume."""
+
     def state(self) -> dict:
         """JSON-safe schedule state, saved with every checkpoint."""
         return {}
@@ -157,11 +162,11 @@ class EverySimSeconds(Trigger):
             return False
         if self.next is None:
             self.next = moment.step
-        if moment.step >= self.next:
-            while self.next <= moment.step:
-                self.next += self.every_steps
-            return True
-        return False
+        return moment.step >= self.next
+
+    def fired(self, moment):
+        while self.next <= moment.step:
+            self.next += self.every_steps
 
     def next_step(self, moment):
         return moment.step if self.next is None else self.next
@@ -196,10 +201,10 @@ class EveryWallMinutes(Trigger):
     def __call__(self, moment):
         if moment.kind != "step":
             return False
-        if self.clock() - self.last >= 60.0 * self.minutes:
-            self.last = self.clock()
-            return True
-        return False
+        return self.clock() - self.last >= 60.0 * self.minutes
+
+    def fired(self, moment):
+        self.reset()
 
     def __repr__(self):
         return f"EveryWallMinutes({self.minutes:g})"
@@ -213,8 +218,13 @@ class Any(Trigger):
         self.triggers = tuple(triggers)
 
     def __call__(self, moment):
-        fired = [t(moment) for t in self.triggers]
-        return any(fired)
+        self.last_results = [t(moment) for t in self.triggers]
+        return any(self.last_results)
+
+    def fired(self, moment):
+        for t, hit in zip(self.triggers, getattr(self, "last_results", ())):
+            if hit:
+                t.fired(moment)
 
     def next_step(self, moment):
         steps = [s for s in (t.next_step(moment) for t in self.triggers) if s is not None]

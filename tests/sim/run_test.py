@@ -5,7 +5,6 @@ Every run here uses the ``tiny`` preset (softened contacts, ~600 particles,
 settled-bed cache in a temporary directory.
 """
 import json
-import math
 import os
 import signal
 import subprocess
@@ -18,43 +17,10 @@ import pytest
 from bladeseg import kinds as K
 from bladeseg.sim import run as R
 from bladeseg import config as S
+from support import same_metrics, tiny_scene
 
-TIMING = set(R.TIMING_COLUMNS)
 # tiny settles about 8 % shallower than its target h: the runner warns (tested once below)
 pytestmark = pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning")
-
-
-def aligned_headroom(scene, extra=0.005):
-    """``domain.headroom`` that makes the engine's neighbour cells in y exactly as
-    tall as its cutoff. Work-around: the engine's CellGrid takes
-    ``ncy = ceil(ly / cutoff)``, so cells can be shorter than the cutoff and
-    pairs two cells apart in y are missed (seen as "contacts lost their
-    tangential history" in tiny beds). Harmless once ``ncy`` uses floor."""
-    p = S.build_particles(scene)
-    free = ~p.is_kinematic
-    rf = p.radius[free].max()
-    cutoff = max(2 * rf, p.radius.max() + rf) + scene.numerics.skin
-    top = scene.ly - scene.domain.headroom
-    k = math.ceil((top + extra) / cutoff)
-    return float(k * cutoff * (1 - 1e-9) - top)
-
-
-def tiny_scene(*overrides):
-    scene = S.preset("tiny").with_overrides(list(overrides))
-    return scene.with_overrides({"domain.headroom": aligned_headroom(scene)})
-
-
-def same_metrics(a, b):
-    assert len(a) == len(b)
-    for ra, rb in zip(a, b):
-        for key in ra:
-            if key in TIMING:
-                continue
-            va, vb = ra[key], rb[key]
-            if isinstance(va, float) and math.isnan(va):
-                assert isinstance(vb, float) and math.isnan(vb), key
-            else:
-                assert va == vb, (ra["pass"], key, va, vb)
 
 
 @pytest.fixture(scope="module")

@@ -30,7 +30,7 @@ def test_presets_lists_all_fourteen(capsys):
 
 
 def test_console_script_module_runs():
-    proc = subprocess.run([sys.executable, "-m", "bladeseg.cli", "presets"], capture_output=True, text=True,
+    proc = subprocess.run([sys.executable, "-m", "bladeseg", "presets"], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 0 and "h16.3-r10" in proc.stdout
 
@@ -107,23 +107,22 @@ def test_validate_reports_and_sets_the_exit_code(monkeypatch, capsys):
 def test_bench_forwards_its_arguments(monkeypatch):
     from bladeseg.studies import bench
     seen = []
-    monkeypatch.setattr(bench, "main", lambda argv=None: seen.append(argv) or 0)
+    monkeypatch.setattr(bench, "bench_engine", lambda *a, **k: seen.append(a) or 0)
     assert cli.main(["bench", "engine", "--steps", "10", "--threads", "1"]) == 0
-    assert seen == [["--steps", "10", "--threads", "1"]]
+    assert len(seen) == 1 and seen[0][1] == 10 and list(seen[0][4]) == ["1"]
 
 
-def test_render_commands_say_so_when_the_renderer_is_missing(capsys, monkeypatch):
-    import importlib.util
-    real = importlib.util.find_spec
-    monkeypatch.setattr(importlib.util, "find_spec",
-                        lambda name, *a: None if name == "bladeseg.render_cli" else real(name, *a))
-    for command in ("render", "movie", "view"):
-        assert cli.main([command, "somewhere"]) == 2
-        assert "rendering is not installed" in capsys.readouterr().err
+def test_render_commands_refuse_a_missing_run_directory_in_one_line(capsys):
+    # render and movie are registered subcommands of the one parser tree; a
+    # directory that is not a run gives one line and exit 2, never a traceback
+    for command in ("render", "movie"):
+        assert cli.main([command, "somewhere-that-does-not-exist"]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("bladeseg: error:") and len(err.strip().splitlines()) == 1
 
 
 def test_run_and_resume_from_the_command_line(tmp_path, capsys):
-    from run_test import aligned_headroom
+    from support import aligned_headroom
     scene = S.preset("tiny")
     out = tmp_path / "cli-run"
     argv = ["run", "--preset", "tiny", "--passes", "1", "--out", str(out), "--threads", "2",

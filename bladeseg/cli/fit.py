@@ -1,0 +1,29 @@
+"""``bladeseg fit RUN_DIR``: refit Y_CM(N), rewrite fit.json and ycm.png."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from bladeseg.cli.common import UsageError
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers):
+    p = subparsers.add_parser("fit", help="refit Y_CM(N) of a run, write fit.json and ycm.png")
+    p.add_argument("run_dir")
+    p.set_defaults(handler=run)
+
+
+def run(args) -> int:
+    from bladeseg.io.metrics import read_metrics
+    from bladeseg.sim.outputs import refit
+    from bladeseg.viz.ycm_plot import plot_ycm
+    run_dir = Path(args.run_dir)
+    if not (run_dir / "metrics.csv").exists():
+        raise UsageError(f"{run_dir} has no metrics.csv (not a bladeseg run directory?)")
+    fit = refit(run_dir)
+    plot = run_dir / "ycm.png"
+    plot_ycm(read_metrics(run_dir), fit, plot)
+    print(fit.get("verdict", "n/a"))
+    print(f"wrote {run_dir / 'fit.json'} and {plot}")
+    return 0

@@ -1,0 +1,81 @@
+"""``bladeseg run`` and ``bladeseg resume``: drive a scene, or continue a run."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from bladeseg.cli.common import UsageError, add_numerics_flags, add_scene_flags, load_scene, parse_size, start_runtime
+
+__all__ = ["register", "run", "resume"]
+
+
+def frame_flags(p):
+    p.add_argument("--frame-size", metavar="WxH", help="frame size in pixels (default 1280 wide, "
+                   "the height fitted to the bed)")
+    p.add_argument("--no-frames", action="store_true", help="write no frames even if the scene "
+                   "sets run.frames_every")
+    p.add_argument("--no-movie", action="store_true", help="do not assemble movie.mp4 from the "
+                   "frames at the end")
+
+
+def register(subparsers):
+    p = subparsers.add_parser("run", help="settle (cached), drive the blade, record every pass")
+    add_scene_flags(p)
+    p.add_argument("--passes", type=int, help="number of passes (overrides run.passes)")
+    p.add_argument("--out", help="run directory (default outputs/<scene name>)")
+    p.add_argument("--no-cache", action="store_true", help="settle afresh, do not read or write the bed cache")
+    p.add_argument("--overwrite", action="store_true", help="replace a run already in the run directory")
+    p.add_argument("--frames-every", type=float, metavar="DT",
+                   help="write a PNG frame into RUN_DIR/frames every DT simulated seconds "
+                        "(overrides run.frames_every)")
+    frame_flags(p)
+    add_numerics_flags(p)
+    p.set_defaults(handler=run)
+
+    p = subparsers.add_parser("resume", help="continue a stopped or killed run from its checkpoint")
+    p.add_argument("run_dir")
+    p.add_argument("--passes", type=int, help="new total number of passes")
+    frame_flags(p)
+    add_numerics_flags(p)
+    p.set_defaults(handler=resume)
+
+
+def frame_options(args):
+    if getattr(args, "no_frames", False):
+        return False
+    size = getattr(args, "frame_size", None)
+    if not size:
+        return True
+    width, height = parse_size(size, "--frame-size")
+    return {"width": width, "height": height}
+
+
+def run(args) -> int:
+    from bladeseg.sim.run import Run
+    scene = load_scene(args)
+    start_runtime(scene.numerics)  # before anything builds Taichi fields
+    progress = False if args.no_progress else None
+    run = Run.create(scene, args.out, use_cache=not args.no_cache, overwrite=args.overwrite,
+                     progress=progress, frames=frame_options(args))
+    run.make_movie = not args.no_movie
+    run.run()
+    print(f"run directory: {run.out_dir}")
+    return 0
+
+
+def resume(args) -> int:
+    from bladeseg import config
+    from bladeseg.sim.run import Run
+    toml = Path(args.run_dir) / "scene.toml"
+    if not toml.exists():
+        raise UsageError(f"{args.run_dir} is not a bladeseg run directory (no scene.toml)")
+    scene = config.Scene.from_toml(toml)
+    numerics = {k: getattr(args, k) for k in ("arch", "precision", "threads") if getattr(args, k) is not None}
+    if numerics:
+        scene = scene.with_overrides({f"numerics.{k}": v for k, v in numerics.items()})
+    start_runtime(scene.numerics)
+    run = Run.resume(args.run_dir, passes=args.passes, numerics=numerics or None,
+                     progress=False if args.no_progress else None, frames=frame_options(args))
+    run.make_movie = not args.no_movie
+    run.run()
+    print(f"run directory: {run.out_dir}")
+    return 0
