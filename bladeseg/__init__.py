@@ -15,6 +15,8 @@ __version__ = "0.1.0"
 _os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
 _os.environ.setdefault("TI_LOG_LEVEL", "warn")
 
+from bladeseg.lazy import lazy_attributes  # noqa: E402  (after the environment is set)
+
 _LAZY = {
     "run_scene": "sim.run", "Run": "sim.run", "RunError": "sim.run", "RunInterrupted": "sim.run",
     "read_metrics": "sim.run", "read_profiles": "sim.run", "refit": "sim.run",
@@ -26,15 +28,4 @@ _LAZY = {
 __all__ = ["__version__", *_LAZY]
 
 
-def __getattr__(name):
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'bladeseg' has no attribute {name!r}")
-    import importlib
-    value = getattr(importlib.import_module(f"bladeseg.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_attributes("bladeseg", _LAZY, globals())

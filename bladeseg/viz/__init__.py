@@ -15,6 +15,8 @@ legend, scale bar, blade marker), ``renderer``, ``run_view`` (what a run's
 frame shows), ``frames``, ``snapshots``, ``movie``, ``notebook``, ``live``
 (the viewer window), ``benchmark``.
 """
+from bladeseg.lazy import lazy_attributes
+
 _LAZY = {
     "FrameRenderer": "renderer", "show": "renderer", "png_bytes": "renderer",
     "FrameWriter": "frames", "read_index": "frames", "clear_frames": "frames", "rollback_frames": "frames",
@@ -26,15 +28,4 @@ _LAZY = {
 __all__ = list(_LAZY)
 
 
-def __getattr__(name):
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'bladeseg.viz' has no attribute {name!r}")
-    import importlib
-    value = getattr(importlib.import_module(f"bladeseg.viz.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_attributes("bladeseg.viz", _LAZY, globals())
