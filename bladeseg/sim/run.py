@@ -23,31 +23,15 @@ dt)`` is not an integer the blade is off its start by less than half a step's
 travel per pass, and ``blade_z`` in the records says where it is). Pass ``N``
 ends at step ``blade_start_step + N * steps_per_pass``.
 
-The loop
---------
-The loop advances the engine in chunks of about :data:`CHUNK_WALL_SECONDS`
-(chunking does not change the trajectory; a chunk never jumps over a step a
-trigger asks for), and at each moment (:mod:`bladeseg.sim.triggers`: the
-start of :meth:`Run.run`, the end of every chunk, every pass end after it is
-measured by :func:`bladeseg.sim.measure.measure_record`) fires the writers
-whose triggers fire, in the order they were attached. It knows no file format:
-the run directory's files are written by the writers of
-:mod:`bladeseg.sim.outputs` and :mod:`bladeseg.viz` (their table is in
-``docs/run-directory.md``).
-
-No lost work
-------------
-Checkpoints (:mod:`bladeseg.io.checkpoint`) are written after the N = 0
-record, by the checkpoint writer (every ``run.checkpoint_every_passes`` passes
-and every ``run.checkpoint_every_minutes``), on Ctrl-C and at the end of
-:meth:`Run.run`; each only reads the engine, so it does not change the
-trajectory, and it keeps every writer's state and trigger schedule. A resume
-asks every writer to roll back what it wrote after the checkpoint, so no pass
-or frame is lost or repeated; on the same backend, precision and thread count
-the continued run is bit-for-bit the uninterrupted one. Ctrl-C (SIGINT) is
-caught between chunks: the run checkpoints and raises
-:class:`~bladeseg.errors.RunInterrupted` (a second Ctrl-C aborts at once,
-keeping the previous checkpoint).
+The loop advances the engine in chunks (a chunk never jumps over a step a
+trigger asks for; chunking does not change the trajectory) and at each
+moment of :mod:`bladeseg.sim.triggers` fires the writers whose triggers
+fire, in the order they were attached; it knows no file format. Checkpoints
+keep every writer's state and schedule, and a resume rolls every writer back
+to the checkpoint, so the continued run is bit-for-bit the uninterrupted one
+on the same backend, precision and thread count. Which writer owns which file,
+and when it fires: ``docs/run-directory.md``. Ctrl-C checkpoints between
+chunks and raises :class:`~bladeseg.errors.RunInterrupted`.
 
 This module imports Taichi only when an engine is needed.
 """
@@ -58,7 +42,7 @@ import threading
 import time
 from datetime import datetime
 from pathlib import Path
-from typing import Callable, Iterable, Optional, Sequence, Union
+from typing import Callable, Iterable, Optional, Union
 
 import numpy as np
 
@@ -438,30 +422,4 @@ class Run:
         raise RunInterrupted(msg) from (None if isinstance(exc, StopRequested) else exc)
 
 
-def run_scene(scene_or_preset: Union[S.Scene, str], out_dir: Union[str, Path, None] = None,
-              passes: Optional[int] = None, overrides: Iterable[str] = (), *, use_cache: bool = True,
-              overwrite: bool = False, progress: Optional[bool] = None, console: bool = True,
-              frame_callbacks: Sequence[Callable] = (), pass_callbacks: Sequence[Callable] = (),
-              writers: Sequence[Writer] = (), frames: Union[bool, dict] = True, movie: bool = True) -> Run:
-    """Create and run a scene (a :class:`~bladeseg.config.Scene`, a preset name
-    or a path to a scene TOML file) in ``out_dir``; returns the finished
-    :class:`Run` (``run.metrics``, ``run.metrics_arrays()``, ``run.last_fit``).
-
-    ``overrides``: ``key=value`` strings, as ``bladeseg run --set``;
-    ``writers``: extra :class:`~bladeseg.sim.writer.Writer` objects;
-    ``frames``, ``movie``: see :meth:`Run.create` and ``Run.make_movie``."""
-    scene = scene_or_preset
-    if isinstance(scene, (str, Path)):
-        text = str(scene)
-        if text.endswith(".toml") or Path(text).is_file():
-            scene = S.Scene.from_toml(text)
-        else:
-            scene = S.preset(text)
-    run = Run.create(scene, out_dir, passes, overrides=overrides, use_cache=use_cache, overwrite=overwrite,
-                     progress=progress, console=console, frames=frames)
-    run.make_movie = movie
-    run.frame_callbacks.extend(frame_callbacks)
-    run.pass_callbacks.extend(pass_callbacks)
-    for w in writers:
-        run.add_writer(w)
-    return run.run()
+from bladeseg.sim.start import run_scene  # noqa: E402  (the one-call form lives with create/resume)
