@@ -57,6 +57,8 @@ def test_frame_writer_schedule_files_index_rollback_and_numbering(engine, tmp_pa
         now = moment(run)
         assert writer.trigger(now)
         writer.write(run, now, None)
+        assert writer.trigger(moment(run))            # still due until the run marks it written
+        writer.trigger.fired(now)                     # (the run loop does so after write)
         assert not writer.trigger(moment(run))        # once per step it fires at
         eng.step(EVERY_STEPS)
     names = sorted(p.name for p in (tmp_path / "frames").glob("frame_*.png"))
