@@ -10,7 +10,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bladeseg import kinds as K
-from bladeseg.space import Box  # noqa: F401  (re-exported: snapshots and scenes pair particles with their box)
 
 
 @dataclass

@@ -14,7 +14,6 @@ import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -25,8 +24,6 @@ from bladeseg.build.wall import WallLattice, wall_lattice
 from bladeseg.particles import ParticleArrays
 from bladeseg.space import Box
 
-if TYPE_CHECKING:  # annotations only: the scene description imports this package
-    from bladeseg.config.scene import Scene
 
 __all__ = [
     "BUILDER_VERSION", "ParticleCounts", "WallLattice", "BladeLayout", "BedGrid",
@@ -60,7 +57,7 @@ class ParticleCounts:
                 "blade": self.blade, "bed": self.bed, "total": self.total}
 
 
-def estimate_counts(scene: "Scene") -> ParticleCounts:
+def estimate_counts(scene) -> ParticleCounts:
     """Particle counts of :func:`build_particles` (exact, without building)."""
     return ParticleCounts(
         large=scene.n_large, small=scene.n_small,
@@ -68,13 +65,13 @@ def estimate_counts(scene: "Scene") -> ParticleCounts:
         blade=blade_layout(scene).count if scene.has_blade else 0)
 
 
-def estimate_cost(scene: "Scene") -> int:
+def estimate_cost(scene) -> int:
     """Particle-steps per pass: all particles (kinematic included, the engine
     visits them) times ``steps_per_pass``. Wall time is roughly proportional."""
     return estimate_counts(scene).total * scene.steps_per_pass
 
 
-def build_particles(scene: "Scene") -> ParticleArrays:
+def build_particles(scene) -> ParticleArrays:
     """The initial state: bed particles on the insertion grid (first, in grid
     order), then the wall spheres, then the blade spheres; all at rest.
 
@@ -113,12 +110,12 @@ def build_particles(scene: "Scene") -> ParticleArrays:
     return particles
 
 
-def build_box(scene: "Scene") -> Box:
+def build_box(scene) -> Box:
     """The simulation box: periodic ``L_x`` by ``L_z``, height ``Scene.ly``."""
     return Box(scene.L_x, scene.ly, scene.L_z)
 
 
-def settle_cache_key(scene: "Scene") -> str:
+def settle_cache_key(scene) -> str:
     """SHA-256 hex digest of exactly what shapes a settled bed, so runs that
     differ only in what happens after settling share one settled state.
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -12,8 +11,6 @@ from bladeseg import kinds as K
 from bladeseg.build.layout import fit_count, round_half_up
 from bladeseg.particles import ParticleArrays
 
-if TYPE_CHECKING:  # annotations only: the scene description imports this module
-    from bladeseg.config.scene import Scene
 
 GRID_GAP_FRACTION = 0.02
 """Clearance between neighbouring insertion-grid cells, as a fraction of the
@@ -70,7 +67,7 @@ class BedGrid:
         return self.y0 + self.layers * self.sy
 
 
-def bed_grid(scene: "Scene") -> BedGrid:
+def bed_grid(scene) -> BedGrid:
     """The insertion grid for the scene's bed particles."""
     gap = GRID_GAP_FRACTION * scene.d_max
     cell_min = scene.d_max + gap
@@ -97,14 +94,14 @@ def bed_grid(scene: "Scene") -> BedGrid:
                    block, n_large_cells, n_small_cells)
 
 
-def random_stream(scene: "Scene", stream: int) -> np.random.Generator:
+def random_stream(scene, stream: int) -> np.random.Generator:
     """Random stream number ``stream`` of the scene's seed. One independent
     stream per purpose, so changing how one thing is drawn does not reshuffle
     the others."""
     return np.random.default_rng([scene.seed, stream])
 
 
-def bed_particles(scene: "Scene") -> ParticleArrays:
+def bed_particles(scene) -> ParticleArrays:
     """The bed particles on the insertion grid, in grid order, at rest;
     deterministic from ``scene.seed``."""
     n_large, n_small = scene.n_large, scene.n_small

@@ -4,14 +4,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from bladeseg.build.layout import fit_count
 
-if TYPE_CHECKING:  # annotations only: the scene description imports this module
-    from bladeseg.config.scene import Scene
 
 
 @dataclass(frozen=True)
@@ -45,7 +42,7 @@ class BladeLayout:
         return np.stack([xx.ravel(), yy.ravel(), np.full(xx.size, self.z0)], axis=1)
 
 
-def blade_layout(scene: "Scene") -> BladeLayout:
+def blade_layout(scene) -> BladeLayout:
     """The blade's spheres, spacing fitted to ``L_x``, top at ``Scene.blade_top``."""
     d = scene.blade.diameter
     nx = fit_count(scene.L_x, d)

@@ -13,13 +13,10 @@ scene's declared checks, and the scene description imports the builder.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from bladeseg.contact import ContactModel
 from bladeseg.effects import Effects
 
-if TYPE_CHECKING:
-    from bladeseg.config.scene import Scene
 
 
 @dataclass(frozen=True)
@@ -43,7 +40,7 @@ class EngineInputs:
                     gravity=self.gravity, skin=self.skin, kinematic_speed=self.kinematic_speed)
 
 
-def engine_inputs(scene: "Scene") -> EngineInputs:
+def engine_inputs(scene) -> EngineInputs:
     """The engine inputs of ``scene``: contact coefficients from ``contact``,
     effects from ``effects`` (``kinematic`` on when a wall or a blade is
     built), ``dt = t_c / numerics.tc_over_dt``, gravity ``(0, -g, 0)`` (0

@@ -4,14 +4,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from bladeseg.build.layout import fit_count
 
-if TYPE_CHECKING:  # annotations only: the scene description imports this module
-    from bladeseg.config.scene import Scene
 
 
 @dataclass(frozen=True)
@@ -67,7 +64,7 @@ class WallLattice:
         return np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
 
 
-def wall_lattice(scene: "Scene") -> WallLattice:
+def wall_lattice(scene) -> WallLattice:
     """The bottom wall's lattice, spacings fitted to ``L_x`` and ``L_z``."""
     d = scene.wall.diameter
     nx = fit_count(scene.L_x, d)

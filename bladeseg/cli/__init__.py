@@ -36,10 +36,7 @@ from bladeseg.cli.common import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE, Argu
 from bladeseg.errors import SimulationError
 
 __all__ = ["main", "build_parser", "COMMAND_MODULES", "EXIT_USAGE", "EXIT_INTERRUPTED", "EXIT_FAILED",
-           "UsageError", "CliError"]
-
-CliError = UsageError
-"""The usage error under its earlier name."""
+           "UsageError"]
 
 COMMAND_MODULES = ("run", "presets", "fit", "validate", "bench", "study", "render", "movie", "view")
 """Subcommand modules in help order (``run`` registers ``run`` and ``resume``)."""

@@ -6,14 +6,11 @@ key to change."""
 from __future__ import annotations
 
 import typing
-from typing import TYPE_CHECKING
 
 from bladeseg.build import bed_grid, blade_layout, wall_lattice
 from bladeseg.config.params import declared_fields, type_error, value_error
 from bladeseg.config.sections import SECTIONS
 
-if TYPE_CHECKING:  # annotations only: Scene.validate calls this module
-    from bladeseg.config.scene import Scene
 
 MIN_LENGTH_OVER_H = 5.0
 """Below this L_z/h the disturbed zone ahead of the blade may reach the one
@@ -22,7 +19,7 @@ REL_TOL = 1e-9
 """The spec's relative floating-point slack for "exactly at the limit" inputs."""
 
 
-def declared_values(scene: "Scene"):
+def declared_values(scene):
     """``(class, field, dotted key, value)`` of every declared parameter of the
     scene: the top-level ones (``name``, ``seed``), then section by section."""
     for f in declared_fields(type(scene)):
@@ -33,7 +30,7 @@ def declared_values(scene: "Scene"):
             yield cls, f, f"{section}.{f.name}", getattr(spec, f.name)
 
 
-def field_errors(scene: "Scene") -> list[str]:
+def field_errors(scene) -> list[str]:
     """Per-field checks, as declared: first every type (finite for floats);
     if those pass, every declared check and the size order of the species."""
     errors: list[str] = []
@@ -62,7 +59,7 @@ def field_errors(scene: "Scene") -> list[str]:
     return errors
 
 
-def consistency_errors(scene: "Scene") -> tuple[list[str], list[str]]:
+def consistency_errors(scene) -> tuple[list[str], list[str]]:
     """Checks across fields: the blade in the bed, the box against the cutoff,
     the lattices against the particles. Returns (errors, warnings)."""
     errors: list[str] = []
@@ -133,7 +130,7 @@ def consistency_errors(scene: "Scene") -> tuple[list[str], list[str]]:
     return errors, notes
 
 
-def error_text(scene: "Scene", errors: list[str]) -> str:
+def error_text(scene, errors: list[str]) -> str:
     """The text of the ``ValueError`` listing ``errors``."""
     head = f"scene {scene.name!r} is not valid:" if len(errors) > 1 else f"scene {scene.name!r}: "
     if len(errors) == 1:

@@ -10,7 +10,7 @@ import sys
 import typing
 from dataclasses import fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterable, Mapping, Union
+from typing import Iterable, Mapping, Union
 
 from bladeseg.config.params import coerce, declared_fields
 from bladeseg.config.sections import SECTIONS
@@ -20,8 +20,6 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python < 3.11 only
     import tomli as tomllib
 
-if TYPE_CHECKING:  # annotations only: Scene's methods call this module
-    from bladeseg.config.scene import Scene
 
 TOP_LEVEL_KEYS = ("name", "seed")
 """Scene keys outside any section."""
@@ -70,7 +68,7 @@ def toml_scalar(value) -> str:
     raise TypeError(f"cannot write {value!r} as a TOML scalar")
 
 
-def scene_to_dict(scene: "Scene") -> dict:
+def scene_to_dict(scene) -> dict:
     """Nested plain dict (TOML layout); unset optional fields are left out."""
     out: dict = {key: getattr(scene, key) for key in TOP_LEVEL_KEYS}
     for section in SECTIONS:
@@ -80,7 +78,7 @@ def scene_to_dict(scene: "Scene") -> dict:
     return out
 
 
-def scene_from_dict(scene_cls: type, data: Mapping) -> "Scene":
+def scene_from_dict(scene_cls: type, data: Mapping):
     """An unvalidated scene of ``scene_cls`` from a nested dict; missing keys
     take the defaults. Unknown keys and wrong types raise ``ValueError``."""
     if not isinstance(data, Mapping):
@@ -107,7 +105,7 @@ def scene_from_dict(scene_cls: type, data: Mapping) -> "Scene":
     return scene_cls(**top, **specs)
 
 
-def scene_toml_text(scene: "Scene") -> str:
+def scene_toml_text(scene) -> str:
     """The resolved scene as TOML text (every field; unset ones as comments)."""
     lines = ["# bladeseg scene, resolved: every parameter is written. SI units.",
              *(f"{key} = {toml_scalar(getattr(scene, key))}" for key in TOP_LEVEL_KEYS)]
@@ -143,7 +141,7 @@ def read_toml_file(path: Union[str, Path]) -> dict:
     return parse_toml(path.read_text(encoding="utf-8"), where=str(path))
 
 
-def overridden_dict(scene: "Scene", assignments: Union[Iterable[str], Mapping[str, object]]) -> dict:
+def overridden_dict(scene, assignments: Union[Iterable[str], Mapping[str, object]]) -> dict:
     """The scene's dict with ``key=value`` overrides applied (see
     :meth:`bladeseg.config.Scene.with_overrides`)."""
     data = scene_to_dict(scene)

@@ -54,8 +54,10 @@ from bladeseg.io.metrics import (COLUMN_NAMES, METRIC_COLUMNS, TIMING_COLUMNS, m
 from bladeseg.io.profiles import read_profiles
 from bladeseg.io.snapshot import read_dump
 from bladeseg.sim.measure import CONCENTRATION_BIN, DEPTH_TOLERANCE, measure_record
-from bladeseg.sim.outputs import SNAPSHOTS_DIR, FrameCallbackWriter, refit
-from bladeseg.sim.triggers import EverySimSeconds, Moment, Never
+from bladeseg.sim.outputs import SNAPSHOTS_DIR, refit
+from bladeseg.sim import frame_schedule
+from bladeseg.sim.start import create_run, default_out_dir, resume_run
+from bladeseg.sim.triggers import EverySimSeconds, Moment
 from bladeseg.sim.writer import Writer
 
 __all__ = [
@@ -67,11 +69,6 @@ __all__ = [
 CHUNK_WALL_SECONDS = 0.5
 """Target wall time of one chunk of steps: Ctrl-C, progress and wall-time
 checkpoints are handled between chunks. Chunking does not change the trajectory."""
-
-
-def default_out_dir(scene: S.Scene) -> Path:
-    """``outputs/<scene name>`` under the current directory."""
-    return Path("outputs") / scene.name
 
 
 class StopRequested(Exception):
@@ -117,7 +114,6 @@ class Run:
         self.interrupted = False
         self.n_particles = int(engine.n)
         self.make_movie = True
-        self.movie_fps = 20
         self.target: Optional[int] = None
         self._sigint = False
         self._in_step = False
@@ -153,6 +149,19 @@ class Run:
         return self.writer("frames")
 
     @property
+    def movie_fps(self) -> int:
+        """Frames per second of ``movie.mp4`` (the movie writer's; 20 without frames)."""
+        movie = self.writer("movie")
+        return movie.fps if movie is not None else 20
+
+    @movie_fps.setter
+    def movie_fps(self, fps: int):
+        movie = self.writer("movie")
+        if movie is None:
+            raise RunError("this run writes no movie (no frames: set run.frames_every)")
+        movie.fps = fps
+
+    @property
     def last_fit(self) -> Optional[dict]:
         fit = self.writer("fit")
         return fit.last if fit is not None else None
@@ -171,37 +180,13 @@ class Run:
         seconds: attaches a :class:`bladeseg.viz.FrameWriter` (``options``: its
         width, height, mode, color_by, backend) and the movie writer. Done by
         :meth:`create` and :meth:`resume` when the scene sets ``frames_every``."""
-        from bladeseg.viz import FrameWriter, MovieWriter
-        if not self.scene.run.frames_every:
-            raise RunError("enable_frames needs run.frames_every (simulated seconds between frames)")
-        from bladeseg.viz.frames import frames_trigger
-        self.remove_writer("frames")
-        self.remove_writer("movie")
-        trigger = frames_trigger(self.scene, self.blade_start_step if self.passes_done == 0 else None)
-        # frames before the user's frame callbacks, as a callback may stop the run
-        callbacks = self.writer("frame_callbacks")
-        index = self.writers.index(callbacks) if callbacks is not None else None
-        writer = self.add_writer(FrameWriter(trigger, **options), index=index)
-        self.add_writer(MovieWriter(fps=self.movie_fps))
-        return writer
+        return frame_schedule.enable_frames(self, **options)
 
     def set_frames_every(self, seconds: Optional[float]):
         """Fire the frame writers every ``seconds`` of simulated time from now
         on (None: never), in steps of ``round(seconds / dt)``. Overrides
         ``scene.run.frames_every`` for this process (not saved in scene.toml)."""
-        if seconds is not None and not seconds > 0:
-            raise ValueError(f"frames_every must be a positive time in seconds, got {seconds!r}")
-        if seconds is not None and self.writer("frame_callbacks") is None:
-            self.add_writer(FrameCallbackWriter(Never()))
-        for name in ("frames", "frame_callbacks"):
-            w = self.writer(name)
-            if w is None:
-                continue
-            if seconds is None:
-                w.trigger = Never()
-            else:
-                w.trigger = EverySimSeconds(seconds, self.scene.dt)
-                w.trigger.start_at(self.engine.step_count)
+        frame_schedule.set_frames_every(self, seconds)
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
@@ -269,7 +254,6 @@ class Run:
         ``console``: print log lines (they always go to run.log). ``frames``:
         write frames when the scene sets ``run.frames_every`` (a dict:
         FrameWriter options; False: none, the frame callbacks still run)."""
-        from bladeseg.sim.start import create_run
         return create_run(cls, scene, out_dir, passes, overrides=overrides, use_cache=use_cache,
                           overwrite=overwrite, progress=progress, console=console, frames=frames)
 
@@ -284,7 +268,6 @@ class Run:
         bit-exact). ``frames``: as in :meth:`create`; frames written after the
         checkpoint are removed and the numbering continues. Without a
         checkpoint (killed while settling) the run starts over."""
-        from bladeseg.sim.start import resume_run
         return resume_run(cls, out_dir, passes, progress=progress, console=console, numerics=numerics,
                           frames=frames)
 
@@ -422,4 +405,29 @@ class Run:
         raise RunInterrupted(msg) from (None if isinstance(exc, StopRequested) else exc)
 
 
-from bladeseg.sim.start import run_scene  # noqa: E402  (the one-call form lives with create/resume)
+def run_scene(scene_or_preset, out_dir=None,
+              passes=None, overrides=(), *, use_cache: bool = True, overwrite: bool = False,
+              progress=None, console: bool = True, frame_callbacks=(), pass_callbacks=(), writers=(),
+              frames=True, movie: bool = True):
+    """Create and run a scene (a :class:`~bladeseg.config.Scene`, a preset name
+    or a path to a scene TOML file) in ``out_dir``; returns the finished
+    :class:`Run` (``run.metrics``, ``run.metrics_arrays()``, ``run.last_fit``).
+
+    ``overrides``: ``key=value`` strings, as ``bladeseg run --set``;
+    ``writers``: extra :class:`~bladeseg.sim.writer.Writer` objects;
+    ``frames``, ``movie``: see :meth:`Run.create` and ``Run.make_movie``."""
+    scene = scene_or_preset
+    if isinstance(scene, (str, Path)):
+        text = str(scene)
+        if text.endswith(".toml") or Path(text).is_file():
+            scene = S.Scene.from_toml(text)
+        else:
+            scene = S.preset(text)
+    run = Run.create(scene, out_dir, passes, overrides=overrides, use_cache=use_cache, overwrite=overwrite,
+                     progress=progress, console=console, frames=frames)
+    run.make_movie = movie
+    run.frame_callbacks.extend(frame_callbacks)
+    run.pass_callbacks.extend(pass_callbacks)
+    for w in writers:
+        run.add_writer(w)
+    return run.run()

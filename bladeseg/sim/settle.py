@@ -2,7 +2,7 @@
 
 A settled bed is expensive and reusable: it is cached on disk under a key
 that hashes exactly the parameters that shape it
-(:func:`bladeseg.scene.settle_cache_key`, the blade's height included since
+(:func:`bladeseg.build.settle_cache_key`, the blade's height included since
 the blade stands in the bed while it settles), together with the engine state
 (tangential history included), and shared by all runs that differ only in
 what happens after settling. The cache lives in ``$BLADESEG_CACHE`` or
@@ -21,8 +21,6 @@ import numpy as np
 from bladeseg import kinds as K
 from bladeseg import config as S
 from bladeseg.build.engine_inputs import engine_inputs
-from bladeseg.contact import ContactModel
-from bladeseg.effects import Effects
 from bladeseg.engine import Engine
 from bladeseg.particles import ParticleArrays
 
@@ -30,16 +28,6 @@ from bladeseg.particles import ParticleArrays
 def cache_dir() -> Path:
     root = os.environ.get("BLADESEG_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "bladeseg")
     return Path(root) / "beds"
-
-
-def contact_model(scene: S.Scene) -> ContactModel:
-    """The scene's contact model (:func:`bladeseg.build.engine_inputs.engine_inputs`)."""
-    return engine_inputs(scene).contact
-
-
-def effects_of(scene: S.Scene) -> Effects:
-    """The scene's effects (:func:`bladeseg.build.engine_inputs.engine_inputs`)."""
-    return engine_inputs(scene).effects
 
 
 def make_engine(scene: S.Scene, particles: ParticleArrays | None = None, state: dict | None = None,

@@ -22,13 +22,18 @@ from bladeseg.sim.outputs import SNAPSHOTS_DIR, standard_writers
 from bladeseg.sim.progress import Display, RunLog
 from bladeseg.sim.writer import CheckpointView
 
-__all__ = ["create_run", "resume_run", "run_scene", "RUN_FILES"]
+__all__ = ["create_run", "resume_run", "default_out_dir", "RUN_FILES"]
 
 RUN_FILES = ("scene.toml", "metrics.csv", "profiles.npz", "fit.json", CHECKPOINT_FILE, "run.log", "ycm.png")
 """Files whose presence means a run is in the directory."""
 RUN_OUTPUTS = ("movie.mp4", "movie.gif")
 """Also replaced by ``overwrite`` (with the frames), but not a sign that a run is there."""
 SCENE_FILE = "scene.toml"
+
+
+def default_out_dir(scene: S.Scene) -> Path:
+    """``outputs/<scene name>`` under the current directory."""
+    return Path("outputs") / scene.name
 
 
 def init_runtime(scene: S.Scene):
@@ -114,7 +119,6 @@ def report_bed(run):
 
 def create_run(cls, scene, out_dir, passes, *, overrides, use_cache, overwrite, progress, console, frames):
     """See :meth:`bladeseg.sim.run.Run.create`."""
-    from bladeseg.sim.run import default_out_dir
     if isinstance(scene, str):
         scene = S.preset(scene)
     overrides = list(overrides)
@@ -243,31 +247,3 @@ def resume_run(cls, out_dir, passes, *, progress, console, numerics, frames):
         run.log(note)
     return run
 
-
-def run_scene(scene_or_preset, out_dir=None,
-              passes=None, overrides=(), *, use_cache: bool = True, overwrite: bool = False,
-              progress=None, console: bool = True, frame_callbacks=(), pass_callbacks=(), writers=(),
-              frames=True, movie: bool = True):
-    """Create and run a scene (a :class:`~bladeseg.config.Scene`, a preset name
-    or a path to a scene TOML file) in ``out_dir``; returns the finished
-    :class:`Run` (``run.metrics``, ``run.metrics_arrays()``, ``run.last_fit``).
-
-    ``overrides``: ``key=value`` strings, as ``bladeseg run --set``;
-    ``writers``: extra :class:`~bladeseg.sim.writer.Writer` objects;
-    ``frames``, ``movie``: see :meth:`Run.create` and ``Run.make_movie``."""
-    scene = scene_or_preset
-    if isinstance(scene, (str, Path)):
-        text = str(scene)
-        if text.endswith(".toml") or Path(text).is_file():
-            scene = S.Scene.from_toml(text)
-        else:
-            scene = S.preset(text)
-    from bladeseg.sim.run import Run
-    run = Run.create(scene, out_dir, passes, overrides=overrides, use_cache=use_cache, overwrite=overwrite,
-                     progress=progress, console=console, frames=frames)
-    run.make_movie = movie
-    run.frame_callbacks.extend(frame_callbacks)
-    run.pass_callbacks.extend(pass_callbacks)
-    for w in writers:
-        run.add_writer(w)
-    return run.run()

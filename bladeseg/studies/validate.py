@@ -15,7 +15,8 @@ from bladeseg import kinds as K
 from bladeseg.contact import ContactModel, stiffness_per_mass
 from bladeseg.effects import Effects
 from bladeseg.engine import Engine
-from bladeseg.particles import Box, ParticleArrays
+from bladeseg.particles import ParticleArrays
+from bladeseg.space import Box
 
 G = 9.8
 

@@ -222,7 +222,8 @@ class MovieWriter(Writer):
         """Nothing: the movie is made in :meth:`finish`."""
 
     def finish(self, run, interrupted: bool) -> None:
-        if interrupted or not run_frame_paths(run.out_dir):
+        # Run.make_movie is False with ``--no-movie`` (or a stand-in run without the attribute: make it)
+        if interrupted or not getattr(run, "make_movie", True) or not run_frame_paths(run.out_dir):
             return
         t0 = time.perf_counter()
         result = write_run_movie(run.out_dir, fps=self.fps, source="frames", gif=self.gif)

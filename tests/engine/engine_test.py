@@ -7,7 +7,8 @@ from bladeseg import kinds as K
 from bladeseg.contact import ContactModel
 from bladeseg.effects import Effects
 from bladeseg.engine import Engine, InvalidStateError
-from bladeseg.particles import Box, ParticleArrays
+from bladeseg.particles import ParticleArrays
+from bladeseg.space import Box
 
 SOFT = ContactModel(contact_time=2e-3, restitution=0.8, friction=0.4)
 

@@ -21,7 +21,8 @@ from bladeseg import config as S
 from bladeseg.contact import ContactModel
 from bladeseg.effects import Effects
 from bladeseg.engine import Engine
-from bladeseg.particles import Box, ParticleArrays
+from bladeseg.particles import ParticleArrays
+from bladeseg.space import Box
 
 
 def run_checked(e: Engine, steps: int, chunks: int = 20):
@@ -159,7 +160,8 @@ F32_SCRIPT = textwrap.dedent("""
     runtime.init(precision="f32", threads=1)
     from bladeseg.contact import ContactModel, stiffness_per_mass
     from bladeseg.engine import Engine
-    from bladeseg.particles import Box, ParticleArrays
+    from bladeseg.particles import ParticleArrays
+    from bladeseg.space import Box
     L = 0.85
     tc = 0.5e-3
     sink = 9.8 / stiffness_per_mass(tc, 0.8)       # resting overlap on an infinitely heavy sphere

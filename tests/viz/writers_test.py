@@ -110,6 +110,10 @@ def test_movie_writer_at_the_end_of_a_run_with_frames(engine, tmp_path):
     frames.close()
     writer.finish(run, interrupted=True)
     assert not (tmp_path / "movie.mp4").exists()
+    run.make_movie = False                             # bladeseg run --no-movie
+    writer.finish(run, interrupted=False)
+    assert not (tmp_path / "movie.mp4").exists()
+    run.make_movie = True
     writer.finish(run, interrupted=False)
     assert iio.imread(tmp_path / "movie.mp4").shape[0] == 2
     assert run.lines[-1].startswith("movie: movie.mp4 from 2 frames at 10 fps")
