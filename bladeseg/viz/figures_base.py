@@ -1,0 +1,180 @@
+"""What every figure of :mod:`bladeseg.viz.figures` shares: the figure object,
+saving (atomic, PNG/SVG/PDF), the run directory and its scene, the inputs a
+figure reads (a missing one skips the figure with a one-line reason), and the
+pass colours.
+
+Figures are :class:`matplotlib.figure.Figure` objects made without pyplot: no
+display and no global figure registry are involved (nothing to close), they
+show inline in Jupyter, and ``fig.savefig`` picks the Agg (PNG) or SVG canvas.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional, Sequence, Union
+
+import numpy as np
+
+from bladeseg.errors import RunError
+from bladeseg.io.atomic import atomic_write
+
+__all__ = ["FIGURES_DIR", "FORMATS", "DEFAULT_FORMATS", "FLOW_DIR", "FigureSkipped", "RunInfo", "new_figure",
+           "save_figure", "run_info", "require_file", "load_npz", "read_csv_columns", "pass_colours",
+           "choose_passes", "scalar"]
+
+FIGURES_DIR = "figures"
+FLOW_DIR = "flow"
+FORMATS = ("png", "svg", "pdf")
+DEFAULT_FORMATS = ("png", "svg")
+PNG_DPI = 120
+PASS_CMAP = "viridis"
+
+
+class FigureSkipped(Exception):
+    """A figure whose input is missing or unusable; ``str()`` is the one-line reason."""
+
+
+def new_figure(width: float = 6.4, height: float = 4.2) -> "matplotlib.figure.Figure":
+    """A pyplot-free figure with constrained layout (``width``, ``height`` in inches)."""
+    from matplotlib.figure import Figure
+    return Figure(figsize=(width, height), layout="constrained")
+
+
+def save_figure(fig, directory: Union[str, Path], stem: str, formats: Sequence[str] = DEFAULT_FORMATS) -> list:
+    """Write ``fig`` as ``directory/stem.<format>`` for each format (atomically:
+    a reader never sees half a file); returns the paths."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for fmt in formats:
+        if fmt not in FORMATS:
+            raise ValueError(f"figure format {fmt!r} is not one of {', '.join(FORMATS)}")
+        path = directory / f"{stem}.{fmt}"
+        atomic_write(path, lambda f, fmt=fmt: fig.savefig(f, format=fmt, dpi=PNG_DPI))
+        paths.append(path)
+    return paths
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """A run directory and what the figures need of its scene (None where
+    the directory has no readable scene.toml): the target depth ``h``, the
+    blade height ``h_b``, its speed ``v_b``, its sphere diameter, ``L_z`` [m, m/s]."""
+    path: Path
+    name: str
+    h: Optional[float] = None
+    h_b: Optional[float] = None
+    v_b: Optional[float] = None
+    blade_diameter: Optional[float] = None
+    L_z: Optional[float] = None
+
+    @property
+    def flow_dir(self) -> Path:
+        return self.path / FLOW_DIR
+
+
+def run_info(run_dir: Union[str, Path]) -> RunInfo:
+    """The run in ``run_dir``; :class:`~bladeseg.errors.RunError` (one line)
+    when it is not a directory or holds neither scene.toml nor metrics.csv."""
+    path = Path(run_dir)
+    if not path.is_dir():
+        raise RunError(f"{path} is not a directory (give a bladeseg run directory)")
+    toml = path / "scene.toml"
+    if not toml.exists() and not (path / "metrics.csv").exists():
+        raise RunError(f"{path} is not a bladeseg run directory (no scene.toml or metrics.csv)")
+    name = path.resolve().name
+    if not toml.exists():
+        return RunInfo(path, name)
+    from bladeseg.config import Scene
+    try:
+        scene = Scene.from_toml(toml, validate=False)
+    except Exception:  # an unreadable scene only costs the figures that need its scales
+        return RunInfo(path, name)
+    return RunInfo(path, scene.name or name, h=scene.h, h_b=scene.h_b, v_b=scene.blade.speed,
+                   blade_diameter=scene.blade.diameter, L_z=scene.L_z)
+
+
+def require_file(path: Path) -> Path:
+    """``path``, or :class:`FigureSkipped` naming it when it does not exist."""
+    if not Path(path).exists():
+        raise FigureSkipped(f"no {Path(path).parent.name}/{Path(path).name}")
+    return Path(path)
+
+
+def load_npz(path: Path, keys: Sequence[str]) -> dict:
+    """The arrays of an ``.npz`` (all of them); :class:`FigureSkipped` when it is
+    missing, unreadable or lacks one of ``keys``."""
+    path = require_file(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as err:
+        raise FigureSkipped(f"{path.name} is unreadable ({err})") from None
+    missing = [k for k in keys if k not in data]
+    if missing:
+        raise FigureSkipped(f"{path.name} lacks {', '.join(missing)}")
+    return data
+
+
+def read_csv_columns(path: Path, keys: Sequence[str] = ()) -> dict:
+    """A CSV file's columns as arrays (floats where every cell parses, empty
+    cells NaN; otherwise strings); :class:`FigureSkipped` when missing or
+    lacking one of ``keys``."""
+    path = require_file(path)
+    with open(path, newline="", encoding="utf-8") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        raise FigureSkipped(f"{path.name} is empty")
+    header, body = rows[0], rows[1:]
+    missing = [k for k in keys if k not in header]
+    if missing:
+        raise FigureSkipped(f"{path.name} lacks column {', '.join(missing)}")
+    out = {}
+    for i, name in enumerate(header):
+        cells = [r[i] if i < len(r) else "" for r in body]
+        try:
+            out[name] = np.array([float(c) if c != "" else math.nan for c in cells], dtype=float)
+        except ValueError:
+            out[name] = np.array(cells, dtype=object)
+    return out
+
+
+def scalar(data: dict, key: str, fallback: Optional[float] = None) -> float:
+    """``data[key]`` as a float (``fallback`` when absent or not finite);
+    :class:`FigureSkipped` when neither is usable."""
+    value = float(data[key]) if key in data else math.nan
+    if not math.isfinite(value):
+        if fallback is None or not math.isfinite(fallback):
+            raise FigureSkipped(f"no usable {key}")
+        value = float(fallback)
+    return value
+
+
+def pass_colours(passes: Sequence[float]):
+    """(colours, norm, cmap) for a colour per pass number on :data:`PASS_CMAP`."""
+    from matplotlib import colormaps
+    from matplotlib.colors import Normalize
+    passes = np.asarray(passes, dtype=float)
+    lo = float(passes.min()) if passes.size else 0.0
+    hi = float(passes.max()) if passes.size else 1.0
+    norm = Normalize(vmin=lo, vmax=hi if hi > lo else lo + 1.0)
+    cmap = colormaps[PASS_CMAP]
+    return [cmap(norm(p)) for p in passes], norm, cmap
+
+
+def choose_passes(passes: Sequence[int], count: int = 6) -> np.ndarray:
+    """Indices of at most ``count`` records spread evenly from the first to the last."""
+    n = len(passes)
+    if n <= count:
+        return np.arange(n)
+    return np.unique(np.round(np.linspace(0, n - 1, count)).astype(int))
+
+
+def pass_colourbar(fig, ax, norm, cmap, label: str = "pass N"):
+    """A colour bar of the pass numbers beside ``ax``."""
+    from matplotlib.cm import ScalarMappable
+    bar = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax)
+    bar.set_label(label)
+    return bar
