@@ -8,23 +8,10 @@ from bladeseg.io.metrics import TIMING_COLUMNS
 TIMING = set(TIMING_COLUMNS)
 
 
-def aligned_headroom(scene, extra=0.005):
-    """``domain.headroom`` that makes the engine's neighbour cells in y exactly as
-    tall as its cutoff (a box height that is a multiple of the cutoff), so the
-    run tests do not depend on how the last y cell is sized."""
-    p = S.build_particles(scene)
-    free = ~p.is_kinematic
-    rf = p.radius[free].max()
-    cutoff = max(2 * rf, p.radius.max() + rf) + scene.numerics.skin
-    top = scene.ly - scene.domain.headroom
-    k = math.ceil((top + extra) / cutoff)
-    return float(k * cutoff * (1 - 1e-9) - top)
-
-
 def tiny_scene(*overrides):
-    """The ``tiny`` preset with ``overrides`` and the aligned headroom."""
-    scene = S.preset("tiny").with_overrides(list(overrides))
-    return scene.with_overrides({"domain.headroom": aligned_headroom(scene)})
+    """The ``tiny`` preset with ``overrides`` (its own box height: not a multiple
+    of the neighbour cutoff, the case the y-cell sizing must get right)."""
+    return S.preset("tiny").with_overrides(list(overrides))
 
 
 def same_metrics(a, b):

@@ -122,11 +122,8 @@ def test_render_commands_refuse_a_missing_run_directory_in_one_line(capsys):
 
 
 def test_run_and_resume_from_the_command_line(tmp_path, capsys):
-    from support import aligned_headroom
-    scene = S.preset("tiny")
     out = tmp_path / "cli-run"
-    argv = ["run", "--preset", "tiny", "--passes", "1", "--out", str(out), "--threads", "2",
-            "--set", f"domain.headroom={aligned_headroom(scene)!r}", "--no-progress"]
+    argv = ["run", "--preset", "tiny", "--passes", "1", "--out", str(out), "--threads", "2", "--no-progress"]
     assert cli.main(argv) == 0
     assert [r["pass"] for r in R.read_metrics(out)] == [0, 1]
     assert S.Scene.from_toml(out / "scene.toml").numerics.threads == 2

@@ -103,6 +103,72 @@ def test_two_cell_periodic_direction_counts_each_pair_once():
     e.close()
 
 
+def offset_columns(box, n_side, r, seed):
+    """Vertical columns of touching spheres (radii 0.9-1 r, centres 0.97 (R_i + R_j)
+    apart, jittered sideways), on an n_side x n_side lattice, column k starting
+    k / n_side^2 of a spacing higher than column 0: whatever the cell height
+    below the contact distance, some vertical pair spans two cell boundaries."""
+    rng = np.random.default_rng(seed)
+    pos, rad = [], []
+    spacing_x, spacing_z = box.lx / n_side, box.lz / n_side
+    for k in range(n_side * n_side):
+        x0, z0 = (k % n_side + 0.5) * spacing_x, (k // n_side + 0.5) * spacing_z
+        ri = r * rng.uniform(0.9, 1.0)
+        y = ri + k / n_side ** 2 * 2 * r
+        while y < box.ly - ri:
+            pos.append([x0 + rng.uniform(-0.1, 0.1) * r, y, z0 + rng.uniform(-0.1, 0.1) * r])
+            rad.append(ri)
+            rj = r * rng.uniform(0.9, 1.0)
+            y += 0.97 * (ri + rj)
+            ri = rj
+    return np.array(pos), np.array(rad)
+
+
+def brute_force_contacts(pos, rad, box):
+    """Every touching pair by an O(n^2) search with the minimum image in x and z."""
+    pairs = []
+    for i in range(len(pos)):
+        for j in range(i + 1, len(pos)):
+            d = box.minimum_image(pos[i] - pos[j])
+            if np.linalg.norm(d) < rad[i] + rad[j]:
+                pairs.append((i, j, d))
+    return pairs
+
+
+def test_box_height_not_a_multiple_of_the_cutoff_misses_no_contact(tolerance):
+    """Regression for y cells shorter than the cutoff: with a box 2.2 cutoffs
+    tall, three cells of 0.73 cutoff would hide partners two cells apart in y.
+    The engine's contacts and first-step forces are compared with an O(n^2)
+    pair search and the spec's normal law (zero velocities, so the force is
+    the spring alone: F_i = k_n zeta n_ij with k_n = [(pi/t_c)^2 + gamma_n^2]
+    m_eff, gamma_n = -ln(epsilon)/t_c)."""
+    r, skin = 2e-3, 0.4e-3
+    cutoff = 2 * r + skin  # the largest diameter (radii <= r) + skin
+    box = Box(6 * 0.98 * 2 * r, 2.2 * cutoff, 6 * 0.98 * 2 * r)  # neighbouring columns touch too
+    pos, rad = offset_columns(box, 6, r, seed=4)
+    p = ParticleArrays(pos, rad, np.full(len(pos), K.SMALL))
+    model = ContactModel(contact_time=2e-3, restitution=0.8, friction=0.4)
+    e = Engine(p, box, model, effects=Effects(gravity=False, kinematic=False), skin=skin)
+    assert e.cutoff <= cutoff and e.grid.cell_size_y >= e.cutoff
+    pairs = brute_force_contacts(pos, rad, box)
+    assert len(pairs) > len(pos) // 2  # vertical and sideways contacts
+    assert e.contact_count() == len(pairs)
+    mass = 2500.0 * 4 / 3 * np.pi * rad ** 3
+    gamma = -np.log(0.8) / 2e-3
+    kn_per_m = (np.pi / 2e-3) ** 2 + gamma ** 2
+    force = np.zeros_like(pos)
+    for i, j, d in pairs:
+        dist = np.linalg.norm(d)
+        f = kn_per_m * mass[i] * mass[j] / (mass[i] + mass[j]) * (rad[i] + rad[j] - dist) * d / dist
+        force[i] += f
+        force[j] -= f
+    e.step(1)
+    expected = force / mass[:, None] * e.dt
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(e.velocities(), expected, rtol=0, atol=tolerance(1e-9, 1e-5) * scale)
+    e.close()
+
+
 @pytest.mark.parametrize("bad, match", [
     (dict(dt=1e-3), "t_c / 5"),
     (dict(dt=-1e-5), "positive"),
