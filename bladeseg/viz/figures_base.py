@@ -9,23 +9,22 @@ show inline in Jupyter, and ``fig.savefig`` picks the Agg (PNG) or SVG canvas.
 """
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional, Sequence, Union
+from typing import Callable, Optional, Sequence, Union
 
 import numpy as np
 
 from bladeseg.errors import RunError
 from bladeseg.io.atomic import atomic_write
+from bladeseg.io.flow import FLOW_DIR
 
 __all__ = ["FIGURES_DIR", "FORMATS", "DEFAULT_FORMATS", "FLOW_DIR", "FigureSkipped", "RunInfo", "new_figure",
-           "save_figure", "run_info", "require_file", "load_npz", "read_csv_columns", "pass_colours",
+           "save_figure", "run_info", "require_file", "read_input", "pass_colours", "pass_colourbar",
            "choose_passes", "scalar"]
 
 FIGURES_DIR = "figures"
-FLOW_DIR = "flow"
 FORMATS = ("png", "svg", "pdf")
 DEFAULT_FORMATS = ("png", "svg")
 PNG_DPI = 120
@@ -36,7 +35,7 @@ class FigureSkipped(Exception):
     """A figure whose input is missing or unusable; ``str()`` is the one-line reason."""
 
 
-def new_figure(width: float = 6.4, height: float = 4.2) -> "matplotlib.figure.Figure":
+def new_figure(width: float = 6.4, height: float = 4.2):
     """A pyplot-free figure with constrained layout (``width``, ``height`` in inches)."""
     from matplotlib.figure import Figure
     return Figure(figsize=(width, height), layout="constrained")
@@ -103,42 +102,20 @@ def require_file(path: Path) -> Path:
     return Path(path)
 
 
-def load_npz(path: Path, keys: Sequence[str]) -> dict:
-    """The arrays of an ``.npz`` (all of them); :class:`FigureSkipped` when it is
-    missing, unreadable or lacks one of ``keys``."""
-    path = require_file(path)
+def read_input(read: Callable, run_dir, what: str, keys: Sequence[str] = ()):
+    """``read(run_dir)`` (a reader of :mod:`bladeseg.io`), or :class:`FigureSkipped`
+    when it finds nothing (None), cannot read the file (RunError) or the
+    result lacks one of ``keys``; ``what`` names the file in the reason."""
     try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as err:
-        raise FigureSkipped(f"{path.name} is unreadable ({err})") from None
+        data = read(run_dir)
+    except RunError as err:
+        raise FigureSkipped(f"{what} is unreadable ({err})") from None
+    if data is None:
+        raise FigureSkipped(f"no {what}")
     missing = [k for k in keys if k not in data]
     if missing:
-        raise FigureSkipped(f"{path.name} lacks {', '.join(missing)}")
+        raise FigureSkipped(f"{what} lacks {', '.join(missing)}")
     return data
-
-
-def read_csv_columns(path: Path, keys: Sequence[str] = ()) -> dict:
-    """A CSV file's columns as arrays (floats where every cell parses, empty
-    cells NaN; otherwise strings); :class:`FigureSkipped` when missing or
-    lacking one of ``keys``."""
-    path = require_file(path)
-    with open(path, newline="", encoding="utf-8") as f:
-        rows = list(csv.reader(f))
-    if not rows:
-        raise FigureSkipped(f"{path.name} is empty")
-    header, body = rows[0], rows[1:]
-    missing = [k for k in keys if k not in header]
-    if missing:
-        raise FigureSkipped(f"{path.name} lacks column {', '.join(missing)}")
-    out = {}
-    for i, name in enumerate(header):
-        cells = [r[i] if i < len(r) else "" for r in body]
-        try:
-            out[name] = np.array([float(c) if c != "" else math.nan for c in cells], dtype=float)
-        except ValueError:
-            out[name] = np.array(cells, dtype=object)
-    return out
 
 
 def scalar(data: dict, key: str, fallback: Optional[float] = None) -> float:

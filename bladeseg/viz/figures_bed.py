@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 from typing import Optional, Sequence
 
 import numpy as np
 
-from bladeseg.viz.figures_base import (FigureSkipped, choose_passes, load_npz, new_figure, pass_colourbar,
-                                       pass_colours, require_file, run_info)
+from bladeseg.io.profiles import read_profiles
+from bladeseg.viz.figures_base import (FigureSkipped, choose_passes, new_figure, pass_colourbar, pass_colours,
+                                       read_input, require_file, run_info)
 
 __all__ = ["ycm_figure", "ycm_from_run", "ycm_series", "ycm_comparison_figure", "ycm_comparison_from_runs",
            "profiles_figure", "profiles_from_run"]
@@ -182,7 +182,8 @@ def profiles_figure(y: Sequence[float], c_large: np.ndarray, passes: Sequence[in
 def profiles_from_run(run_dir, count: int = 6):
     """:func:`profiles_figure` of a run's ``profiles.npz`` (depth from scene.toml)."""
     info = run_info(run_dir)
-    data = load_npz(info.path / "profiles.npz", ("pass", "y_centres", "c_large"))
+    require_file(info.path / "profiles.npz")
+    data = read_input(read_profiles, info.path, "profiles.npz", ("pass", "y_centres", "c_large"))
     if data["pass"].size == 0:
         raise FigureSkipped("profiles.npz holds no records yet")
     return profiles_figure(data["y_centres"], data["c_large"], data["pass"], h=info.h, count=count)

@@ -14,8 +14,9 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from bladeseg.viz.figures_base import (FigureSkipped, load_npz, new_figure, pass_colourbar, pass_colours,
-                                       read_csv_columns, run_info, scalar)
+from bladeseg.io import flow as F
+from bladeseg.viz.figures_base import (FigureSkipped, new_figure, pass_colourbar, pass_colours, read_input,
+                                       run_info, scalar)
 
 __all__ = ["velocity_field_figure", "velocity_field_from_run", "mean_speed_figure", "mean_speed_from_run",
            "bump_figure", "bump_from_run", "draw_blade"]
@@ -98,7 +99,7 @@ def velocity_field_from_run(run_dir, z_half_width_over_h: Optional[float] = 2.0)
     """:func:`velocity_field_figure` of ``flow/velocity_field.npz``, drawn
     within ``z_half_width_over_h`` depths of the blade (None: everything)."""
     info = run_info(run_dir)
-    d = load_npz(info.flow_dir / "velocity_field.npz", ("z_rel", "y", "v_z", "v_y"))
+    d = read_input(F.read_velocity_field, info.path, "flow/velocity_field.npz", ("z_rel", "y", "v_z", "v_y"))
     h_b = scalar(d, "h_b", info.h_b)
     v_b = scalar(d, "v_b", info.v_b)
     h = scalar(d, "h", info.h) if ("h" in d or info.h is not None) else None
@@ -144,7 +145,7 @@ def mean_speed_figure(passes: Sequence[int], mean_speed_over_vb: Sequence[float]
 def mean_speed_from_run(run_dir):
     """:func:`mean_speed_figure` of ``flow/mean_speed.csv``."""
     info = run_info(run_dir)
-    c = read_csv_columns(info.flow_dir / "mean_speed.csv", ("pass", "mean_speed_over_vb"))
+    c = read_input(F.read_mean_speed, info.path, "flow/mean_speed.csv", ("pass", "mean_speed_over_vb"))
     if c["pass"].size == 0:
         raise FigureSkipped("flow/mean_speed.csv holds no passes yet")
     window = None
@@ -197,15 +198,11 @@ def bump_figure(passes: Sequence[int], z_rel: Sequence[float], height: np.ndarra
 def bump_from_run(run_dir):
     """:func:`bump_figure` of ``flow/bump.npz`` (and ``flow/bump.csv`` when present)."""
     info = run_info(run_dir)
-    d = load_npz(info.flow_dir / "bump.npz", ("passes", "z_rel", "height", "level"))
+    d = read_input(F.read_bump, info.path, "flow/bump.npz", ("passes", "z_rel", "height", "level"))
     if np.size(d["passes"]) == 0:
         raise FigureSkipped("flow/bump.npz holds no passes yet")
     h_b = scalar(d, "h_b", info.h_b)
-    bump_height = None
-    try:
-        c = read_csv_columns(info.flow_dir / "bump.csv", ("pass", "bump_height"))
-        if np.array_equal(c["pass"].astype(int), np.asarray(d["passes"], dtype=int)):
-            bump_height = c["bump_height"]
-    except FigureSkipped:
-        pass
+    bump_height = d.get("bump_height")              # from flow/bump.csv, when it has a row per pass
+    if bump_height is not None and np.shape(bump_height) != np.shape(d["passes"]):
+        bump_height = None
     return bump_figure(d["passes"], d["z_rel"], d["height"], d["level"], h_b, bump_height)

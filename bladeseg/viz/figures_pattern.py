@@ -7,20 +7,19 @@ pattern). Each figure function takes plain arrays; ``*_from_run`` reads
 from __future__ import annotations
 
 import math
-import re
 from typing import Optional, Sequence
 
 import numpy as np
 
-from bladeseg.viz.figures_base import FigureSkipped, load_npz, new_figure, read_csv_columns, run_info, scalar
+from bladeseg.io import flow as F
+from bladeseg.viz.figures_base import FigureSkipped, new_figure, read_input, run_info, scalar
 
-__all__ = ["SPECIES_NAMES", "trajectories_figure", "trajectories_from_run", "trajectory_files", "layer_figure",
+__all__ = ["SPECIES_NAMES", "trajectories_figure", "trajectories_from_run", "layer_figure",
            "layer_from_run"]
 
 SPECIES_NAMES = ("small", "large")
 """Species codes of the trajectory files: 0 small, 1 large."""
 SPECIES_COLOURS = ("C0", "C3")
-TRAJECTORY_FILE = re.compile(r"^trajectories_pass(\d+)\.npz$")
 
 
 def trajectories_figure(z: np.ndarray, y: np.ndarray, species: Sequence[int], band: Sequence[int],
@@ -68,31 +67,20 @@ def trajectories_figure(z: np.ndarray, y: np.ndarray, species: Sequence[int], ba
     return fig
 
 
-def trajectory_files(run_dir) -> dict:
-    """``{pass number: path}`` of the run's ``flow/trajectories_passNNNN.npz``."""
-    flow = run_info(run_dir).flow_dir
-    found = {}
-    if flow.is_dir():
-        for path in flow.iterdir():
-            m = TRAJECTORY_FILE.match(path.name)
-            if m:
-                found[int(m.group(1))] = path
-    return dict(sorted(found.items()))
-
-
 def trajectories_from_run(run_dir) -> dict:
     """``{"trajectories_passNNNN": figure}``, one :func:`trajectories_figure` per
     recorded pass; :class:`FigureSkipped` when the run recorded none."""
     info = run_info(run_dir)
-    files = trajectory_files(info.path)
-    if not files:
-        raise FigureSkipped("no flow/trajectories_passNNNN.npz")
+    recorded = read_input(F.read_trajectories, info.path, "flow/trajectories_passNNNN.npz")
     figures = {}
-    for n, path in files.items():
-        d = load_npz(path, ("z", "y", "species", "band", "bands", "z0", "y0"))
-        h_b = scalar(d, "h_b", info.h_b)
-        figures[f"trajectories_pass{n:04d}"] = trajectories_figure(
-            d["z"], d["y"], d["species"], d["band"], d["bands"], d["z0"], d["y0"], h_b,
+    keys = ("z", "y", "species", "band", "bands", "z0", "y0")
+    for n, d in recorded.items():
+        name = F.trajectory_name(n)
+        missing = [k for k in keys if k not in d]
+        if missing:
+            raise FigureSkipped(f"flow/{name} lacks {', '.join(missing)}")
+        figures[name[:-len(".npz")]] = trajectories_figure(
+            d["z"], d["y"], d["species"], d["band"], d["bands"], d["z0"], d["y0"], scalar(d, "h_b", info.h_b),
             title=f"tracer trajectories through pass {n} (dot: the end)")
     return figures
 
@@ -130,18 +118,14 @@ def layer_figure(passes: Sequence[int], z: Sequence[float], thickness: np.ndarra
 def layer_from_run(run_dir):
     """:func:`layer_figure` of ``flow/layer.npz`` (wavelengths from ``flow/layer.csv``)."""
     info = run_info(run_dir)
-    d = load_npz(info.flow_dir / "layer.npz", ("passes", "z", "thickness"))
+    d = read_input(F.read_layer, info.path, "flow/layer.npz", ("passes", "z", "thickness"))
     if np.size(d["passes"]) == 0:
         raise FigureSkipped("flow/layer.npz holds no passes yet")
     blade_z = d.get("blade_z")
     if blade_z is None and "z_rel" in d and np.ndim(d["z_rel"]) == 2:
         # z_rel = z - blade_z (wrapped) per column: any column gives the blade position back
         blade_z = np.mod(d["z"][0] - d["z_rel"][:, 0], scalar(d, "L_z", info.L_z))
-    wavelength = None
-    try:
-        c = read_csv_columns(info.flow_dir / "layer.csv", ("pass", "wavelength"))
-        if np.array_equal(c["pass"].astype(int), np.asarray(d["passes"], dtype=int)):
-            wavelength = c["wavelength"]
-    except FigureSkipped:
-        pass
+    wavelength = d.get("wavelength")                # from flow/layer.csv, when it has a row per pass
+    if wavelength is not None and np.shape(wavelength) != np.shape(d["passes"]):
+        wavelength = None
     return layer_figure(d["passes"], d["z"], d["thickness"], blade_z, wavelength)
