@@ -6,6 +6,7 @@
     bladeseg resume RUN_DIR [--passes N] [--threads N] [--no-frames] [--no-movie]
     bladeseg presets [--rate PARTICLE_STEPS_PER_S] [--describe]
     bladeseg fit RUN_DIR
+    bladeseg figures RUN_DIR [RUN_DIR ...] [--format png,svg] [--only NAME ...] [--compare-dir DIR]
     bladeseg validate [--json] [--case NAME ...]
     bladeseg bench engine ...
     bladeseg study accuracy [--quick] ...
@@ -38,7 +39,7 @@ from bladeseg.errors import SimulationError
 __all__ = ["main", "build_parser", "COMMAND_MODULES", "EXIT_USAGE", "EXIT_INTERRUPTED", "EXIT_FAILED",
            "UsageError"]
 
-COMMAND_MODULES = ("run", "presets", "fit", "validate", "bench", "study", "render", "movie", "view")
+COMMAND_MODULES = ("run", "presets", "fit", "figures", "validate", "bench", "study", "render", "movie", "view")
 """Subcommand modules in help order (``run`` registers ``run`` and ``resume``)."""
 
 

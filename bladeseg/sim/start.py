@@ -94,6 +94,8 @@ def attach_writers(run, writers, frames):
         run.add_writer(w)
     if frames and run.scene.run.frames_every:
         run.enable_frames(**(frames if isinstance(frames, dict) else {}))
+    from bladeseg.viz.figures_writer import FiguresWriter
+    run.add_writer(FiguresWriter())  # last: it draws what the others finished
 
 
 def report_bed(run):
