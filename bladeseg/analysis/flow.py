@@ -1,5 +1,7 @@
 """Motion around the blade: the blade-frame mean velocity field, the mean
-speed near the blade, tracer selection and trajectories.
+speed near the blade, tracer selection, periodic unwrapping and trajectories.
+The accumulators keep their state as JSON-safe lists (``state`` /
+``load_state``) so a run can checkpoint them mid-pass.
 
 Conventions: :mod:`bladeseg.analysis.selection`. No Taichi here.
 """
@@ -58,13 +60,49 @@ class BladeFrameVelocityField:
         self._win_count = np.zeros(n_cells, dtype=np.int64)
         self._t0 = None
         self._window_index = None
+        self.windows_closed = 0
 
     def _close_window(self):
         seen = self._win_count > 0
         self._mean_sum[seen] += self._win_sum[seen] / self._win_count[seen, None]
         self._n_windows[seen] += 1
+        if seen.any():
+            self.windows_closed += 1
         self._win_sum[:] = 0.0
         self._win_count[:] = 0
+
+    def end_segment(self):
+        """Close the open window and restart the window clock at the next
+        sample (e.g. at the end of a pass, so every pass's windows start at its
+        own start and none straddles two passes)."""
+        self._close_window()
+        self._t0 = None
+        self._window_index = None
+
+    @property
+    def windows(self) -> int:
+        """Windows holding samples so far (the open one included)."""
+        return self.windows_closed + int(bool((self._win_count > 0).any()))
+
+    _ARRAYS = ("_mean_sum", "_n_windows", "_counts", "_win_sum", "_win_count")
+
+    def state(self) -> dict:
+        """The accumulators as JSON-safe lists (floats round-trip exactly), for checkpoints."""
+        out = {k: getattr(self, k).tolist() for k in self._ARRAYS}
+        out.update(t0=self._t0, window_index=self._window_index, windows_closed=self.windows_closed)
+        return out
+
+    def load_state(self, state: dict) -> None:
+        """Restore :meth:`state` (same grid)."""
+        for k in self._ARRAYS:
+            current = getattr(self, k)
+            value = np.asarray(state[k], dtype=current.dtype)
+            if value.shape != current.shape:
+                raise ValueError(f"saved velocity-field state has shape {value.shape} for {k}, expected "
+                                 f"{current.shape}")
+            setattr(self, k, value)
+        self._t0, self._window_index = state["t0"], state["window_index"]
+        self.windows_closed = int(state["windows_closed"])
 
     def add(self, position, velocity, kind, blade_z, t):
         """Add one snapshot: ``position`` (n,3) [m], ``velocity`` (n,3) [m/s],
@@ -142,6 +180,15 @@ class MeanSpeedAccumulator:
     def value(self) -> float:
         return float(np.mean(self._values)) if self._values else math.nan
 
+    def reset(self) -> None:
+        self._values = []
+
+    def state(self) -> dict:
+        return {"values": list(self._values)}
+
+    def load_state(self, state: dict) -> None:
+        self._values = [float(v) for v in state.get("values", [])]
+
 
 # --------------------------------------------------------------------------- trajectories
 
@@ -161,6 +208,31 @@ def select_tracers(position, kind, y_wall_top, h, band, z_window, blade_z, L_z, 
     return np.nonzero(chosen)[0]
 
 
+def band_tracers(position, kind, y_wall_top, h, bands, z_window, blade_z, L_z):
+    """Tracers of both species in every band: ``(particle, species, band)``
+    arrays (ordered by band, then species small then large, then index), as
+    :func:`select_tracers` picks them."""
+    chosen = [(idx, code, b) for b, band in enumerate(bands) for code in (K.SMALL, K.LARGE)
+              for idx in [select_tracers(position, kind, y_wall_top, h, band, z_window, blade_z, L_z, code)]]
+    particle = np.concatenate([c[0] for c in chosen]).astype(np.int64) if chosen else np.zeros(0, np.int64)
+    species = np.concatenate([np.full(len(c[0]), c[1]) for c in chosen]).astype(np.int64) if chosen else particle
+    band = np.concatenate([np.full(len(c[0]), c[2]) for c in chosen]).astype(np.int64) if chosen else particle
+    return particle, species, band
+
+
+def unwrap_periodic(z, L_z) -> np.ndarray:
+    """Periodic coordinates sampled in time, ``z (T, ...)`` [m], unwrapped
+    along axis 0: each sample-to-sample move is taken as its minimum image
+    (valid while a particle moves less than ``L_z/2`` between samples). The
+    first sample is kept as it is."""
+    z = np.asarray(z, dtype=np.float64)
+    if len(z) == 0:
+        return z.copy()
+    step = np.diff(z, axis=0)
+    step -= L_z * np.round(step / L_z)
+    return np.concatenate([z[:1], z[:1] + np.cumsum(step, axis=0)])
+
+
 def trajectory_displacements(positions_over_time, idx, L_z, h_b):
     """Displacements from the first frame, normalised by the blade height.
 
@@ -173,8 +245,7 @@ def trajectory_displacements(positions_over_time, idx, L_z, h_b):
     if p.ndim != 3 or p.shape[2] != 3:
         raise ValueError(f"positions_over_time must have shape (T, n, 3), got {p.shape}")
     p = p[:, np.asarray(idx, dtype=np.int64), :]
-    step = np.diff(p[:, :, 2], axis=0)
-    step -= L_z * np.round(step / L_z)
-    dz = np.concatenate([np.zeros((1, p.shape[1])), np.cumsum(step, axis=0)])
+    z = unwrap_periodic(p[:, :, 2], L_z)
+    dz = z - z[:1]
     dy = p[:, :, 1] - p[0, :, 1]
     return dz / h_b, dy / h_b

@@ -1,7 +1,8 @@
 """The free surface and the blade region: the surface profile along z, its
-undisturbed level, the bump the blade raises, and the streamwise span around
-the blade (:class:`BladeRegion`) that measurements exclude or focus on,
-detected from the surface or a fixed window.
+undisturbed level, the bump the blade raises (in the blade frame, its peak),
+the streamwise span around the blade (:class:`BladeRegion`) that measurements
+exclude or focus on (detected from the surface, a fixed window, or the run's
+blade window), and the dominant wavelength of a periodic profile along z.
 
 Conventions: :mod:`bladeseg.analysis.selection`. No Taichi here.
 """
@@ -269,3 +270,79 @@ def bump_profile(z_centres, height, blade_z, L_z, level=None):
     z_rel = relative_to_blade(z_centres, blade_z, L_z)
     order = np.argsort(z_rel)
     return z_rel[order], height[order] - level, level
+
+
+def blade_window(blade_z, L_z, behind, ahead, note="") -> BladeRegion:
+    """The run's blade region: ``[blade_z - behind, blade_z + ahead]`` [m],
+    periodic, the same extent at every record (``method = "window"``)."""
+    region = fixed_blade_region(blade_z, L_z, behind, ahead, note=note)
+    region.method = "window"
+    return region
+
+
+def outside_length(span: BladeRegion, window: BladeRegion) -> float:
+    """Streamwise length [m] of ``span`` that ``window`` does not cover (both
+    periodic, on the same L_z): 0 when the window contains the span."""
+    L_z = span.L_z
+    start = span.z_min
+    a = 0.0
+    b = span.length
+    # the window, in the span's coordinates (s = (z - span.z_min) mod L_z)
+    w0 = (window.z_min - start) % L_z
+    w1 = w0 + window.length
+    covered = 0.0
+    for shift in (-L_z, 0.0, L_z):
+        lo, hi = max(a, w0 + shift), min(b, w1 + shift)
+        covered += max(0.0, hi - lo)
+    return float(max(0.0, b - covered))
+
+
+def blade_frame_profile(z_centres, height, blade_z, L_z, z_rel):
+    """A periodic profile along lab z (``z_centres``, ``height``) read at the
+    distances ``z_rel`` [m] from the blade, by periodic linear interpolation
+    (exact at the profile's own points): the profile in the blade frame."""
+    z = wrap_periodic(np.asarray(z_centres, dtype=np.float64), L_z)
+    order = np.argsort(z)
+    at = wrap_periodic(blade_z + np.asarray(z_rel, dtype=np.float64), L_z)
+    return np.interp(at, z[order], np.asarray(height, dtype=np.float64)[order], period=L_z)
+
+
+def blade_frame_grid(L_z, bin_width) -> np.ndarray:
+    """Cell centres [m] of ``round(L_z/bin_width)`` cells tiling
+    ``[-L_z/2, L_z/2)``: the blade-frame grid of the surface and velocity field."""
+    n = max(1, int(round(L_z / bin_width)))
+    return -0.5 * L_z + (np.arange(n) + 0.5) * (L_z / n)
+
+
+def bump_peak(z_rel, height, level, L_z, behind=None, ahead=None):
+    """The bump: ``(bump_height, bump_z_rel)``, the highest point of a
+    blade-frame profile within ``behind`` / ``ahead`` [m] of the blade
+    (defaults L_z/8 and L_z/4, the search span of :func:`detect_blade_region`)
+    minus ``level`` [m], and its distance from the blade [m]."""
+    z_rel = np.asarray(z_rel, dtype=np.float64)
+    height = np.asarray(height, dtype=np.float64)
+    behind = L_z / 8 if behind is None else behind
+    ahead = L_z / 4 if ahead is None else ahead
+    near = (z_rel >= -behind) & (z_rel <= ahead)
+    if not near.any():
+        return float("nan"), float("nan")
+    i = np.flatnonzero(near)[int(np.argmax(height[near]))]
+    return float(height[i] - level), float(z_rel[i])
+
+
+def dominant_wavelength(values, L_z):
+    """Dominant wavelength [m] and amplitude of a periodic profile sampled on a
+    uniform grid tiling ``L_z``: the Fourier mode ``k >= 1`` of largest
+    magnitude gives ``L_z / k`` and ``2 |c_k| / n`` (the amplitude of a pure
+    sinusoid). ``(nan, 0.0)`` when the profile is constant (no peak) or has
+    fewer than 3 points."""
+    v = np.asarray(values, dtype=np.float64)
+    n = len(v)
+    if n < 3 or not np.all(np.isfinite(v)) or np.ptp(v) == 0:
+        return float("nan"), 0.0
+    c = np.fft.rfft(v - v.mean())
+    mags = np.abs(c[1:])
+    if n % 2 == 0:
+        mags[-1] *= 0.5  # the Nyquist mode's real amplitude is |c|/n, not 2|c|/n
+    k = int(np.argmax(mags)) + 1
+    return float(L_z / k), float(2.0 * mags[k - 1] / n)

@@ -117,6 +117,8 @@ def consistency_errors(scene) -> tuple[list[str], list[str]]:
                 f"radius {layout.hole_radius * mm:.2f} mm through, the smallest bed sphere has radius "
                 f"{0.5 * d_min * mm:.2f} mm; use a smaller blade.diameter")
 
+    errors += record_errors(scene)
+
     p = scene.preparation
     if p.start == "time" and p.blade_start_time < scene.rest_check_after:
         notes.append(
@@ -128,6 +130,22 @@ def consistency_errors(scene) -> tuple[list[str], list[str]]:
             f"preparation.max_settle_time = {p.max_settle_time:g} s is less than twice the free-fall time "
             f"of the initial grid ({scene.rest_check_after:.2f} s): the bed cannot be at rest by then")
     return errors, notes
+
+
+def record_errors(scene) -> list[str]:
+    """The blade region and the tracer window fit in the periodic box (the
+    streamwise distances are minimum images, within L_z/2 of the blade)."""
+    r, half = scene.record, 0.5 * scene.domain.length_over_h
+    errors = []
+    if r.region_behind + r.region_ahead >= 2 * half * (1.0 - REL_TOL):
+        errors.append(f"record.region_behind + record.region_ahead = {r.region_behind + r.region_ahead:g} h "
+                      f"must be shorter than L_z = {2 * half:g} h")
+    elif max(r.region_behind, r.region_ahead) > half:
+        errors.append(f"record.region_behind and record.region_ahead must be at most L_z/2 = {half:g} h")
+    if r.trajectory_window[1] > half:
+        errors.append(f"record.trajectory_window ends {r.trajectory_window[1]:g} h ahead of the blade, beyond "
+                      f"L_z/2 = {half:g} h")
+    return errors
 
 
 def error_text(scene, errors: list[str]) -> str:

@@ -88,7 +88,9 @@ def coerce(key: str, value, hint):
     if value is None:
         if optional:
             return None
-        raise ValueError(f"{key} cannot be unset; it needs a {hint.__name__}")
+        raise ValueError(f"{key} cannot be unset; it needs a {getattr(hint, '__name__', hint)}")
+    if typing.get_origin(hint) is tuple:
+        return coerce_tuple(key, value, typing.get_args(hint))
     if hint is bool:
         if isinstance(value, (bool, np.bool_)):
             return bool(value)
@@ -108,6 +110,26 @@ def coerce(key: str, value, hint):
     raise TypeError(f"no coercion for {key} of type {hint!r}")  # a bug in the declarations
 
 
+def coerce_tuple(key: str, value, args: tuple) -> tuple:
+    """A TOML array (list or tuple) as a tuple of ``args`` (``(int, ...)``: any
+    length; ``(float, float)``: exactly two), each element coerced."""
+    if not isinstance(value, (list, tuple)):
+        raise ValueError(f"{key} must be an array, e.g. [1, 2], got {value!r}")
+    if len(args) == 2 and args[1] is Ellipsis:
+        kinds = [args[0]] * len(value)
+    else:
+        kinds = list(args)
+        if len(value) != len(kinds):
+            raise ValueError(f"{key} must be an array of {len(kinds)} values, got {value!r}")
+    return tuple(coerce(f"{key}[{i}]", v, k) for i, (v, k) in enumerate(zip(value, kinds)))
+
+
+def _finite(value) -> bool:
+    if isinstance(value, tuple):
+        return all(_finite(v) for v in value)
+    return not isinstance(value, float) or math.isfinite(value)
+
+
 def type_error(key: str, value, hint) -> Optional[str]:
     """Why ``value`` does not fit the field type ``hint`` (a float must also be
     finite), or None."""
@@ -117,6 +139,8 @@ def type_error(key: str, value, hint) -> Optional[str]:
         return str(exc)
     if isinstance(value, float) and not math.isfinite(value):
         return f"{key} must be a finite number, got {value!r}"
+    if not _finite(value):
+        return f"{key} must hold finite numbers, got {value!r}"
     return None
 
 
@@ -135,4 +159,5 @@ def check_value(cls: type, name: str, value, key: Optional[str] = None) -> Optio
     (default: ``name``). Returns the message, or None if ``value`` is valid."""
     key = key or name
     f = declared_field(cls, name)
-    return type_error(key, value, typing.get_type_hints(cls)[name]) or value_error(f, key, value)
+    hint = typing.get_type_hints(cls)[name]
+    return type_error(key, value, hint) or value_error(f, key, coerce(key, value, hint))

@@ -16,7 +16,7 @@ from bladeseg.config import checks, tomlio
 from bladeseg.config.params import Check, at_least, param, section
 from bladeseg.config.sections import (
     GRAVITY, BedSpec, BladeSpec, ContactSpec, DomainSpec, EffectsSpec, NumericsSpec, PreparationSpec,
-    RunSpec, WallSpec)
+    RecordSpec, RunSpec, WallSpec)
 
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]*$")
 """What a scene name may be: usable as a folder name."""
@@ -45,6 +45,7 @@ class Scene:
     effects: EffectsSpec = section(EffectsSpec)
     preparation: PreparationSpec = section(PreparationSpec)
     run: RunSpec = section(RunSpec)
+    record: RecordSpec = section(RecordSpec)
 
     # ---- geometry [m] ----
     @property

@@ -202,9 +202,54 @@ class RunSpec:
                                        at_least(0, "a non-negative integer (0: first and last only)"))
 
 
+SPEC_TRACER_BANDS = ((0.877, 0.885), (0.614, 0.622), (0.177, 0.185))
+"""The spec's tracer start bands, ``y0/h`` (section 3, Trajectories)."""
+
+
+def _passes(v) -> bool:
+    return all(p >= 1 for p in v)
+
+
+def _bands(v) -> bool:
+    return len(v) >= 1 and all(0.0 <= lo <= hi for lo, hi in v)
+
+
+@dataclass(frozen=True)
+class RecordSpec:
+    """What a run measures besides Y_CM and the profiles: the flow recorders
+    (files under ``flow/``, :mod:`bladeseg.sim.recorders`) and the blade
+    region every record excludes (one rule for the whole run)."""
+    region_behind: float = param(0.5, "h", "blade region: extent behind the blade, in units of h (every record)",
+                                 at_least(0.0, "a non-negative multiple of h"))
+    region_ahead: float = param(1.0, "h", "blade region: extent ahead of the blade, in units of h (every record)",
+                                at_least(0.0, "a non-negative multiple of h"))
+    bump: bool = param(True, "-", "surface profile in the blade frame and bump height, every record")
+    mean_speed: bool = param(False, "-", "mean |v|/v_b within 3.1 h of the blade, every pass")
+    displacement: bool = param(False, "-", "net vertical displacement of band tracers, every pass")
+    velocity_field_passes: tuple[int, ...] = param(
+        (), "-", "passes averaged into the blade-frame velocity field (empty: none)",
+        Check(_passes, "{key} lists pass numbers >= 1, got {value!r}"))
+    trajectory_passes: tuple[int, ...] = param(
+        (), "-", "passes through which tracer trajectories are recorded (empty: none)",
+        Check(_passes, "{key} lists pass numbers >= 1, got {value!r}"))
+    trajectory_bands: tuple[tuple[float, float], ...] = param(
+        SPEC_TRACER_BANDS, "h", "tracer start bands [y0/h low, high] (trajectories and displacement)",
+        Check(_bands, "{key} must list [low, high] pairs with 0 <= low <= high, got {value!r}"))
+    trajectory_window: tuple[float, float] = param(
+        (0.5, 1.5), "h", "tracers start this far ahead of the blade [low, high], in units of h",
+        Check(lambda v: 0.0 <= v[0] < v[1], "{key} must be [low, high] with 0 <= low < high, got {value!r}"))
+    trajectory_interval: float = param(0.01, "s", "simulated time between trajectory samples",
+                                       positive("a positive time in seconds"))
+    sample_interval: float = param(0.01, "s", "simulated time between velocity-field and mean-speed samples",
+                                   positive("a positive time in seconds"))
+    layer_passes: tuple[int, ...] = param(
+        (), "-", "passes at which the large-rich top layer thickness along z is recorded (0 allowed)",
+        Check(lambda v: all(p >= 0 for p in v), "{key} lists pass numbers >= 0, got {value!r}"))
+
+
 SECTIONS: dict[str, type] = {
     "bed": BedSpec, "domain": DomainSpec, "wall": WallSpec, "blade": BladeSpec,
     "contact": ContactSpec, "numerics": NumericsSpec, "effects": EffectsSpec,
-    "preparation": PreparationSpec, "run": RunSpec,
+    "preparation": PreparationSpec, "run": RunSpec, "record": RecordSpec,
 }
 """Section name (TOML table) -> parameter group."""

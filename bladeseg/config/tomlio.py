@@ -54,7 +54,8 @@ def parse_scalar(raw: str):
 
 
 def toml_scalar(value) -> str:
-    """``value`` as TOML text that reads back to exactly the same value."""
+    """``value`` (a scalar, or a list/tuple of them: a TOML array) as TOML text
+    that reads back to exactly the same value."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, numbers.Integral):
@@ -62,10 +63,12 @@ def toml_scalar(value) -> str:
     if isinstance(value, numbers.Real):
         text = repr(float(value))  # shortest text that reads back to the same double
         return {"inf": "inf", "-inf": "-inf", "nan": "nan"}.get(text, text)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_scalar(v) for v in value) + "]"
     if isinstance(value, str):
         # JSON string escapes are valid TOML basic-string escapes; TOML also wants DEL escaped.
         return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
-    raise TypeError(f"cannot write {value!r} as a TOML scalar")
+    raise TypeError(f"cannot write {value!r} as a TOML value")
 
 
 def scene_to_dict(scene) -> dict:
@@ -73,9 +76,14 @@ def scene_to_dict(scene) -> dict:
     out: dict = {key: getattr(scene, key) for key in TOP_LEVEL_KEYS}
     for section in SECTIONS:
         spec = getattr(scene, section)
-        out[section] = {f.name: getattr(spec, f.name) for f in fields(spec)
+        out[section] = {f.name: _plain(getattr(spec, f.name)) for f in fields(spec)
                         if getattr(spec, f.name) is not None}
     return out
+
+
+def _plain(value):
+    """Tuples (array parameters) as lists, as TOML and JSON read them back."""
+    return [_plain(v) for v in value] if isinstance(value, tuple) else value
 
 
 def scene_from_dict(scene_cls: type, data: Mapping):

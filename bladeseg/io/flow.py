@@ -49,7 +49,7 @@ from bladeseg.io.atomic import atomic_savez, atomic_text
 __all__ = ["FLOW_DIR", "SCALARS", "VELOCITY_FIELD", "MEAN_SPEED", "DISPLACEMENT", "BUMP_NPZ", "BUMP_CSV",
            "LAYER_NPZ", "LAYER_CSV", "MEAN_SPEED_COLUMNS", "DISPLACEMENT_COLUMNS", "BUMP_COLUMNS",
            "LAYER_COLUMNS", "trajectory_name", "trajectory_pass", "flow_dir", "write_npz", "write_csv",
-           "read_csv_rows", "read_velocity_field", "read_trajectories", "read_bump", "read_layer",
+           "read_csv_rows", "load_npz", "clear_flow", "read_velocity_field", "read_trajectories", "read_bump", "read_layer",
            "read_mean_speed", "read_displacement"]
 
 FLOW_DIR = "flow"
@@ -142,7 +142,20 @@ def read_csv_rows(path: Union[str, Path]) -> list:
 
 # --------------------------------------------------------------------------- reading
 
-def _load(path: Path) -> Optional[dict]:
+def clear_flow(run_dir) -> int:
+    """Remove the flow files of an earlier run (a run started afresh); returns how many."""
+    d = flow_dir(run_dir)
+    removed = 0
+    if d.is_dir():
+        for f in list(d.glob("*.npz")) + list(d.glob("*.csv")) + list(d.glob(".*.tmp")):
+            f.unlink()
+            removed += 1
+    return removed
+
+
+def load_npz(path: Path) -> Optional[dict]:
+    """A flow ``.npz`` as a dict of arrays, or None when absent."""
+    path = Path(path)
     if not path.exists():
         return None
     try:
@@ -162,7 +175,7 @@ def _columns(path: Path, columns: Sequence[str]) -> Optional[dict]:
 
 def read_velocity_field(run_dir) -> Optional[dict]:
     """``flow/velocity_field.npz`` as a dict of arrays, or None when absent."""
-    return _load(flow_dir(run_dir) / VELOCITY_FIELD)
+    return load_npz(flow_dir(run_dir) / VELOCITY_FIELD)
 
 
 def read_trajectories(run_dir) -> Optional[dict]:
@@ -172,7 +185,7 @@ def read_trajectories(run_dir) -> Optional[dict]:
     if not d.is_dir():
         return None
     found = sorted((trajectory_pass(f), f) for f in d.glob("trajectories_pass*.npz") if trajectory_pass(f) is not None)
-    return {n: _load(f) for n, f in found} or None
+    return {n: load_npz(f) for n, f in found} or None
 
 
 def read_mean_speed(run_dir) -> Optional[dict]:
@@ -199,11 +212,11 @@ def read_bump(run_dir) -> Optional[dict]:
     """``flow/bump.npz`` with the columns of ``flow/bump.csv`` (``bump_height``,
     ``bump_z_rel`` per pass; ``level`` is in both), or None when absent."""
     d = flow_dir(run_dir)
-    return _with_table(_load(d / BUMP_NPZ), _columns(d / BUMP_CSV, BUMP_COLUMNS))
+    return _with_table(load_npz(d / BUMP_NPZ), _columns(d / BUMP_CSV, BUMP_COLUMNS))
 
 
 def read_layer(run_dir) -> Optional[dict]:
     """``flow/layer.npz`` with the columns of ``flow/layer.csv`` (``mean_thickness``,
     ``wavelength``, ``amplitude`` per pass), or None when absent."""
     d = flow_dir(run_dir)
-    return _with_table(_load(d / LAYER_NPZ), _columns(d / LAYER_CSV, LAYER_COLUMNS))
+    return _with_table(load_npz(d / LAYER_NPZ), _columns(d / LAYER_CSV, LAYER_COLUMNS))

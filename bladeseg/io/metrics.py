@@ -44,6 +44,8 @@ METRICS: tuple[Metric, ...] = (
     Metric("blade_z", float, "m", "blade centre z in [0, L_z)", "blade spheres, wrapped"),
     Metric("segregation_index", float, "-", "Y_CM = (y_L/y_CM - 1)/(1 - c_L), outside the blade region",
            "analysis.segregation_index"),
+    Metric("segregation_index_whole_bed", float, "-", "Y_CM over the whole bed (no blade region excluded)",
+           "analysis.segregation_index"),
     Metric("y_large", float, "m", "y_L: volume-weighted mean height of large particles above the wall top",
            "analysis.segregation_index"),
     Metric("y_small", float, "m", "y_S: same for small particles", "analysis.segregation_index"),
@@ -53,12 +55,17 @@ METRICS: tuple[Metric, ...] = (
            "analysis.segregation_index"),
     Metric("n_large", int, "-", "large particles outside the blade region", "analysis.segregation_index"),
     Metric("n_small", int, "-", "small particles outside the blade region", "analysis.segregation_index"),
-    Metric("region_method", str, "-", "blade region: surface (detected bump), fixed (fallback window) or none",
-           "analysis.detect_blade_region"),
+    Metric("region_method", str, "-", "blade region: window (the run's blade window) or none (no blade)",
+           "analysis.blade_window"),
     Metric("region_z_min", float, "m", "blade region start (periodic; > region_z_max when it wraps)",
-           "analysis.detect_blade_region"),
-    Metric("region_z_max", float, "m", "blade region end", "analysis.detect_blade_region"),
-    Metric("region_length", float, "m", "blade region streamwise length", "analysis.detect_blade_region"),
+           "analysis.blade_window"),
+    Metric("region_z_max", float, "m", "blade region end", "analysis.blade_window"),
+    Metric("region_length", float, "m", "blade region streamwise length", "analysis.blade_window"),
+    Metric("region_rule", str, "-", "the one blade-region rule of the run (the same at every record)",
+           "sim.measure.region_rule"),
+    Metric("bump_outside_region", float, "m", "length of the bump detected on the surface that the blade "
+                                              "window leaves in (0: covered, or no bump)",
+           "analysis.detect_blade_region, analysis.outside_length"),
     Metric("surface_level", float, "m", "undisturbed free-surface height above the wall top (profile median)",
            "analysis.undisturbed_level"),
     Metric("bump_height", float, "m", "highest surface bin above the undisturbed level",
@@ -71,7 +78,8 @@ METRICS: tuple[Metric, ...] = (
                                        "came from the cache)", "run loop", timing=True),
     Metric("particle_steps_per_second", float, "1/s", "all particles (wall and blade included) x steps / "
                                                       "wall_seconds", "run loop", timing=True),
-    Metric("region_note", str, "-", "why the fixed window was used, if it was", "analysis.detect_blade_region"),
+    Metric("region_note", str, "-", "where the detected bump reaches beyond the blade window, if it does",
+           "sim.measure"),
 )
 COLUMN_NAMES = tuple(m.name for m in METRICS)
 TIMING_COLUMNS = tuple(m.name for m in METRICS if m.timing)

@@ -1,14 +1,20 @@
 """What a run measures at each record (N = 0 and every pass end).
 
-The blade region is excluded from ``Y_CM`` and the concentration profile. It
-is detected from the free surface (:func:`bladeseg.analysis.surface_profile`
+One blade-region rule per run, the same at every record (N = 0 included):
+``Y_CM`` and the concentration profile exclude the blade window
+``[blade_z - record.region_behind h, blade_z + record.region_ahead h]``
+(periodic; :func:`bladeseg.analysis.blade_window`), with ``h`` the target
+depth, so the excluded particle set does not change method from record to
+record (the fit holds ``Y_0`` fixed, so a change of rule would go straight into
+``Y_max - Y_0`` and ``tau``). ``region_rule`` names the rule in every row;
+``segregation_index_whole_bed`` is ``Y_CM`` with nothing excluded.
+
+The bump is still detected from the free surface (:func:`bladeseg.analysis.surface_profile`
 in bins ``d_S`` wide and columns ``d_S`` wide across the full width, then
 :func:`bladeseg.analysis.detect_blade_region` with a threshold of half the
-mean diameter); when the surface shows no clear bump (always at N = 0) it
-falls back to the fixed window (:func:`bladeseg.analysis.fixed_window`:
-``L_z/20`` behind, ``L_z/10`` ahead of the blade). ``region_method``
-(``surface`` or ``fixed``), the window and the detector's note are recorded
-with every row. Without a blade nothing is excluded (``region_method = none``).
+mean diameter), only to report ``bump_outside_region``: how much of the
+detected bump the window leaves in (0 when it covers it, or no bump).
+Without a blade nothing is excluded (``region_method = none``).
 """
 from __future__ import annotations
 
@@ -23,7 +29,7 @@ from bladeseg.io.profiles import ProfileSeries
 from bladeseg.sim.writer import PassRecord
 from bladeseg.space import wrap_periodic
 
-__all__ = ["CONCENTRATION_BIN", "DEPTH_TOLERANCE", "blade_z_of", "blade_region", "measure_record",
+__all__ = ["CONCENTRATION_BIN", "DEPTH_TOLERANCE", "blade_z_of", "blade_region", "region_rule", "measure_record",
            "settled_bed_report", "profile_series"]
 
 CONCENTRATION_BIN = 4e-3
@@ -40,17 +46,35 @@ def blade_z_of(particles, L_z) -> float:
     return float(wrap_periodic(particles.position[blade, 2], L_z)[0])
 
 
+def region_rule(scene) -> str:
+    """The text naming the run's blade-region rule (the ``region_rule`` column)."""
+    if not scene.has_blade:
+        return "none (no blade)"
+    r = scene.record
+    return (f"blade window {r.region_behind:g} h behind to {r.region_ahead:g} h ahead of the blade, "
+            f"every record")
+
+
 def blade_region(scene, particles, blade_z):
-    """``(region or None, z_centres, surface_height)`` of the current state."""
+    """``(region or None, detected bump span or None, z_centres, surface_height)``
+    of the current state: the run's blade window, and the bump detected from
+    the surface (``method = "fixed"`` when there is none)."""
     sc = scene
     z_c, height = A.surface_profile(particles.position, particles.radius, particles.kind, sc.L_z,
                                     sc.bed.d_small, sc.wall_top, L_x=sc.L_x)
     if not sc.has_blade:
-        return None, z_c, height
-    region = A.detect_blade_region(z_c, height, blade_z, sc.L_z, particle_diameter=sc.d_mean,
-                                   fallback_behind=A.FIXED_BEHIND_FRACTION * sc.L_z,
-                                   fallback_ahead=A.FIXED_AHEAD_FRACTION * sc.L_z)
-    return region, z_c, height
+        return None, None, z_c, height
+    r = sc.record
+    region = A.blade_window(blade_z, sc.L_z, r.region_behind * sc.h, r.region_ahead * sc.h)
+    detected = A.detect_blade_region(z_c, height, blade_z, sc.L_z, particle_diameter=sc.d_mean)
+    return region, detected, z_c, height
+
+
+def bump_outside(region, detected) -> float:
+    """Length [m] of the detected bump outside the window (0 without a bump)."""
+    if region is None or detected is None or detected.method != "surface":
+        return 0.0
+    return A.outside_length(detected, region)
 
 
 def profile_bins(scene) -> int:
@@ -83,9 +107,15 @@ def measure_record(scene, engine, pass_number: int, blade_start_step: int, wall_
     sc, e = scene, engine
     p = e.particles()
     blade_z = blade_z_of(p, sc.L_z)
-    region, z_c, height = blade_region(sc, p, blade_z)
+    region, detected, z_c, height = blade_region(sc, p, blade_z)
     mask = region.outside(p.position) if region is not None else None
     seg = A.segregation_index(p.position, p.radius, p.kind, sc.wall_top, mask)
+    whole = A.segregation_index(p.position, p.radius, p.kind, sc.wall_top) if mask is not None else seg
+    outside = bump_outside(region, detected)
+    note = region.note if region else ""
+    if outside > 0:
+        note = (f"the detected bump [{detected.z_min:.4g}, {detected.z_max:.4g}] m reaches {outside:.3g} m "
+                f"beyond the blade window")
     y_c, c_l, solid = A.concentration_profile(p.position, p.radius, p.kind, sc.wall_top, CONCENTRATION_BIN, mask)
     level = A.undisturbed_level(height)
     overlap = e.max_overlap()
@@ -93,17 +123,20 @@ def measure_record(scene, engine, pass_number: int, blade_start_step: int, wall_
     row = check_row({
         "pass": pass_number, "step": e.step_count, "time": e.time,
         "blade_time": (e.step_count - blade_start_step) * e.dt, "blade_z": blade_z,
-        "segregation_index": seg.segregation_index, "y_large": seg.y_large, "y_small": seg.y_small,
+        "segregation_index": seg.segregation_index,
+        "segregation_index_whole_bed": whole.segregation_index,
+        "y_large": seg.y_large, "y_small": seg.y_small,
         "y_cm": seg.y_cm, "large_fraction": seg.large_fraction, "n_large": seg.n_large, "n_small": seg.n_small,
         "region_method": region.method if region else "none",
         "region_z_min": region.z_min if region else math.nan,
         "region_z_max": region.z_max if region else math.nan,
         "region_length": region.length if region else 0.0,
+        "region_rule": region_rule(sc), "bump_outside_region": outside,
         "surface_level": level, "bump_height": float(np.max(height) - level),
         "kinetic_energy": e.kinetic_energy(), "max_overlap": overlap,
         "max_overlap_over_d_small": overlap / sc.bed.d_small,
         "wall_seconds": float(wall_seconds), "particle_steps_per_second": rate,
-        "region_note": region.note if region else "",
+        "region_note": note,
     })
     n_y = profile_bins(sc)
     c_pad = np.full(n_y, np.nan)

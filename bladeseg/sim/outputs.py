@@ -16,6 +16,9 @@ writer (``name``)   output                                     default trigger
 ``frame_callbacks`` ``Run.frame_callbacks(engine)``            every ``run.frames_every`` s
 ``checkpoint``      ``checkpoint.npz``                         every k passes, every m min
 ==================  =========================================  ==========================
+
+The flow recorders of the scene's ``[record]`` table (files under ``flow/``)
+come before the checkpoint: :func:`flow_recorders`, :mod:`bladeseg.sim.recorders`.
 """
 from __future__ import annotations
 
@@ -33,12 +36,16 @@ from bladeseg.io.jsonsafe import clean_json, json_default
 from bladeseg.io.metrics import MetricsFile, read_metrics
 from bladeseg.io.snapshot import FORMATS, WRITERS, SnapshotInfo, snapshot_pass, snapshot_path
 from bladeseg.sim.measure import profile_series
+from bladeseg.sim.recorders import (DisplacementRecorder, MeanSpeedRecorder, SampleCache, TrajectoryRecorder,
+                                    VelocityFieldRecorder)
+from bladeseg.sim.recorders_series import BumpRecorder, LayerRecorder
 from bladeseg.sim.triggers import (AtPasses, Any, EveryPasses, EverySimSeconds, EveryWallMinutes, FinalPass,
                                    Never)
 from bladeseg.sim.writer import Writer
 
 __all__ = ["MetricsWriter", "ProfilesWriter", "SnapshotWriter", "FitWriter", "PassLogWriter",
-           "PassCallbackWriter", "FrameCallbackWriter", "CheckpointWriter", "standard_writers", "fit_series",
+           "PassCallbackWriter", "FrameCallbackWriter", "CheckpointWriter", "flow_recorders", "standard_writers",
+           "fit_series",
            "refit", "SNAPSHOTS_DIR"]
 
 SNAPSHOTS_DIR = "snapshots"
@@ -250,12 +257,38 @@ class CheckpointWriter(Writer):
                     f"{moment.pass_number + 1}")
 
 
+def flow_recorders(scene) -> list:
+    """The flow recorders the scene's ``[record]`` table switches on
+    (:mod:`bladeseg.sim.recorders`); none without a blade."""
+    rec = scene.record
+    if not scene.has_blade:
+        return []
+    cache = SampleCache()
+    out = []
+    if rec.bump:
+        out.append(BumpRecorder(scene))
+    if rec.layer_passes:
+        out.append(LayerRecorder(scene, rec.layer_passes))
+    if rec.mean_speed:
+        out.append(MeanSpeedRecorder(scene, cache=cache))
+    if rec.displacement:
+        out.append(DisplacementRecorder(scene, cache=cache))
+    if rec.velocity_field_passes:
+        out.append(VelocityFieldRecorder(scene, rec.velocity_field_passes, cache=cache))
+    if rec.trajectory_passes:
+        out.append(TrajectoryRecorder(scene, rec.trajectory_passes, cache=cache))
+    return out
+
+
 def standard_writers(scene) -> list:
-    """The writers every run directory has, in the order they fire."""
+    """The writers every run directory has, in the order they fire (the flow
+    recorders before the checkpoint, so a checkpoint at a sampling step holds
+    that sample)."""
     r = scene.run
     snapshots = [SnapshotWriter(fmt, snapshot_trigger(r.snapshot_every_passes)) for fmt in FORMATS]
     writers = [MetricsWriter(), ProfilesWriter(scene), *snapshots, FitWriter(), PassLogWriter(),
-               PassCallbackWriter(), CheckpointWriter(r.checkpoint_every_passes, r.checkpoint_every_minutes)]
+               PassCallbackWriter(), *flow_recorders(scene),
+               CheckpointWriter(r.checkpoint_every_passes, r.checkpoint_every_minutes)]
     if r.frames_every:
         writers.append(FrameCallbackWriter(EverySimSeconds(r.frames_every, scene.dt)))
     return writers

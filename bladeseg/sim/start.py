@@ -16,6 +16,7 @@ from pathlib import Path
 from bladeseg import config as S
 from bladeseg.errors import RunError, RunInterrupted
 from bladeseg.io.checkpoint import CHECKPOINT_FILE, read_checkpoint
+from bladeseg.io.flow import clear_flow
 from bladeseg.io.metrics import MetricsFile, read_metrics
 from bladeseg.sim.measure import DEPTH_TOLERANCE, settled_bed_report
 from bladeseg.sim.outputs import SNAPSHOTS_DIR, standard_writers
@@ -87,6 +88,7 @@ def clear_run_dir(out: Path, overwrite: bool):
     if snap.is_dir():
         for f in snap.glob("pass_*"):
             f.unlink()
+    clear_flow(out)
 
 
 def attach_writers(run, writers, frames):

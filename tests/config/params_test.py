@@ -40,6 +40,10 @@ OUT_OF_RANGE = {
     "preparation.max_settle_time": 0.0,
     "run.passes": -1, "run.checkpoint_every_passes": -1, "run.checkpoint_every_minutes": -1.0,
     "run.frames_every": 0.0, "run.snapshot_every_passes": -1,
+    "record.region_behind": -0.5, "record.region_ahead": -1.0, "record.velocity_field_passes": [0],
+    "record.trajectory_passes": [2, -1], "record.trajectory_bands": [[0.5, 0.4]],
+    "record.trajectory_window": [1.0, 0.5], "record.trajectory_interval": 0.0, "record.sample_interval": -0.01,
+    "record.layer_passes": [-1],
 }
 
 
@@ -47,6 +51,8 @@ def wrong_type(hint):
     """A value of the wrong type for a field of type ``hint``."""
     if typing.get_origin(hint) is typing.Union:
         hint = [a for a in typing.get_args(hint) if a is not type(None)][0]
+    if typing.get_origin(hint) is tuple:  # an array parameter
+        return 3
     return {bool: 1, int: 1.5, float: "x", str: 3}[hint]
 
 
@@ -83,7 +89,8 @@ def test_a_value_of_the_wrong_type_is_refused_naming_its_key(cls, f, key):
 
 
 @pytest.mark.parametrize("key", [key for cls, f, key in DECLARED
-                                 if "float" in str(typing.get_type_hints(cls)[f.name])])
+                                 if "float" in str(typing.get_type_hints(cls)[f.name])
+                                 and typing.get_origin(typing.get_type_hints(cls)[f.name]) is not tuple])
 def test_a_non_finite_number_is_refused_naming_its_key(key):
     for bad in (math.inf, -math.inf, math.nan):
         with pytest.raises(ValueError, match=f"{key} must be a finite number"):
