@@ -95,11 +95,12 @@ def run_info(run_dir: Union[str, Path]) -> RunInfo:
                    blade_diameter=scene.blade.diameter, L_z=scene.L_z)
 
 
-def require_file(path: Path) -> Path:
-    """``path``, or :class:`FigureSkipped` naming it when it does not exist."""
-    if not Path(path).exists():
-        raise FigureSkipped(f"no {Path(path).parent.name}/{Path(path).name}")
-    return Path(path)
+def require_file(run_dir, name: str) -> Path:
+    """``run_dir/name``, or :class:`FigureSkipped` naming it when it does not exist."""
+    path = Path(run_dir) / name
+    if not path.exists():
+        raise FigureSkipped(f"no {name}")
+    return path
 
 
 def read_input(read: Callable, run_dir, what: str, keys: Sequence[str] = ()):
@@ -149,7 +150,7 @@ def choose_passes(passes: Sequence[int], count: int = 6) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, n - 1, count)).astype(int))
 
 
-def pass_colourbar(fig, ax, norm, cmap, label: str = "pass N"):
+def pass_colourbar(fig, ax, norm, cmap, label: str = "pass N [-]"):
     """A colour bar of the pass numbers beside ``ax``."""
     from matplotlib.cm import ScalarMappable
     bar = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax)

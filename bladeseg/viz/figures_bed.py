@@ -11,6 +11,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from bladeseg.errors import RunError
 from bladeseg.io.profiles import read_profiles
 from bladeseg.viz.figures_base import (FigureSkipped, choose_passes, new_figure, pass_colourbar, pass_colours,
                                        read_input, require_file, run_info)
@@ -73,7 +74,7 @@ def ycm_series(run_dir) -> dict:
     when present, else refitted from metrics.csv (nothing is written)."""
     from bladeseg.io.metrics import read_metrics
     info = run_info(run_dir)
-    require_file(info.path / "metrics.csv")
+    require_file(info.path, "metrics.csv")
     try:
         rows = read_metrics(info.path)
     except ValueError as err:
@@ -135,7 +136,7 @@ def ycm_comparison_from_runs(run_dirs: Sequence) -> tuple:
     for d in run_dirs:
         try:
             series.append(ycm_series(d))
-        except FigureSkipped as err:
+        except (FigureSkipped, RunError) as err:
             skipped[str(d)] = str(err)
     return (ycm_comparison_figure(series) if len(series) > 1 else None), skipped
 
@@ -182,7 +183,7 @@ def profiles_figure(y: Sequence[float], c_large: np.ndarray, passes: Sequence[in
 def profiles_from_run(run_dir, count: int = 6):
     """:func:`profiles_figure` of a run's ``profiles.npz`` (depth from scene.toml)."""
     info = run_info(run_dir)
-    require_file(info.path / "profiles.npz")
+    require_file(info.path, "profiles.npz")
     data = read_input(read_profiles, info.path, "profiles.npz", ("pass", "y_centres", "c_large"))
     if data["pass"].size == 0:
         raise FigureSkipped("profiles.npz holds no records yet")
