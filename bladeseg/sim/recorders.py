@@ -127,6 +127,9 @@ class _PassRecorder(Writer):
     """A recorder sampling within chosen passes: :meth:`begin` at the pass
     start, :meth:`sample` at each sampling step (and at the start and end),
     :meth:`end` at the pass end."""
+    sample_at_end = True
+    """Sample the pass-end state too (the velocity field does not: its 0.1 s
+    windows would gain a one-sample window at the end of every pass)."""
 
     def __init__(self, scene, passes, every_steps, cache: Optional[SampleCache] = None):
         super().__init__(PassSampling(passes, every_steps))
@@ -146,7 +149,8 @@ class _PassRecorder(Writer):
         if moment.kind == "pass":
             n = moment.pass_number
             if self.current == n and self.trigger.chosen(n):
-                self.sample(run, moment, p, blade_z)
+                if self.sample_at_end:
+                    self.sample(run, moment, p, blade_z)
                 self.end(run, n)
                 self.current = None
             if self.trigger.chosen(n + 1):
@@ -169,10 +173,12 @@ class _PassRecorder(Writer):
 class VelocityFieldRecorder(_PassRecorder):
     """Blade-frame mean velocity field (:class:`bladeseg.analysis.BladeFrameVelocityField`):
     cells ``d_S x d_S`` in (z relative to the blade, height above the wall
-    top up to ``2 h``), 0.1 s windows from each pass start, windows averaged
+    top up to ``2 h``), 0.1 s windows from each pass start (samples from the
+    pass start to the last sampling step before its end), windows averaged
     over all the chosen passes recorded so far; ``flow/velocity_field.npz``
     is rewritten at the end of each chosen pass."""
     name = "velocity_field"
+    sample_at_end = False
 
     def __init__(self, scene, passes, sample_interval=None, cache=None):
         interval = scene.record.sample_interval if sample_interval is None else sample_interval

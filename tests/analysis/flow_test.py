@@ -93,3 +93,122 @@ def test_tracer_selection_and_unwrapped_trajectories():
     np.testing.assert_allclose(dz[:, 0], np.array([0, 1, 2.5, 3.5, 1]) * MM / h_b, atol=1e-9)
     np.testing.assert_allclose(dy[:, 0], np.array([0, 1, 2, 1, 0]) * MM / h_b, atol=1e-9)
     np.testing.assert_array_equal(dz[:, 1], 0.0)
+
+
+# ---------------------------------------------------------------- exact answers of prescribed motions
+
+def rigid_bed(L_z, cell, n_y, v_b):
+    """One particle at every cell centre of a blade-frame grid, and a blade at z = 0."""
+    n_z = int(round(L_z / cell))
+    iz, iy = np.meshgrid(np.arange(n_z), np.arange(n_y), indexing="ij")
+    p = np.stack([np.full(iz.size, 1e-3), (iy.ravel() + 0.5) * cell, (iz.ravel() + 0.5) * cell], axis=1)
+    return p, np.full(len(p), K.SMALL)
+
+
+def test_rigid_motion_with_the_blade_gives_the_exact_blade_frame_field():
+    """The whole bed translates with the blade at v_b (z advected, wrapped): in the
+    blade frame every particle keeps its cell, so every cell's lab-frame mean is
+    exactly (0, 0, v_b) and holds one sample per snapshot; 0.1 s windows over
+    0.35 s of samples every 0.0125 s: 28 samples in 4 windows (the last one partial)."""
+    L_z, cell, v_b, dt = 0.064, 0.004, 0.25, 0.0125
+    p0, kind = rigid_bed(L_z, cell, 3, v_b)
+    acc = A.BladeFrameVelocityField(L_z, y_max=3 * cell, cell=cell, window=0.1)
+    v = np.tile([0.0, 0.0, v_b], (len(p0), 1))
+    for k in range(28):
+        t = k * dt
+        p = p0.copy()
+        p[:, 2] = (p0[:, 2] + v_b * t) % L_z
+        acc.add(p, v, kind, blade_z=(v_b * t) % L_z, t=t)
+    r = acc.result()
+    assert r.velocity.shape == (16, 3, 3)
+    np.testing.assert_array_equal(r.counts, 28)
+    np.testing.assert_array_equal(r.windows, 4)
+    np.testing.assert_allclose(r.velocity[..., 2], v_b, rtol=1e-15)
+    np.testing.assert_array_equal(r.velocity[..., :2], 0.0)
+    assert acc.windows == 4
+
+
+def test_rigid_rotation_in_the_blade_frame_gives_each_cell_its_prescribed_velocity():
+    """Particles fixed in the blade frame at cell centres (z_rel, y) carry the
+    velocity of a rigid rotation about the point (z_rel, y) = (0, 0) at rate
+    omega: v_z = -omega y, v_y = omega z_rel. Each cell's mean is that value at
+    its centre, exactly, whatever the blade position."""
+    L_z, cell, omega = 0.032, 0.004, 3.0
+    p_rel, kind = rigid_bed(L_z, cell, 2, 0.0)
+    z_rel = p_rel[:, 2] - 0.5 * L_z  # centres in [-L_z/2, L_z/2)
+    y = p_rel[:, 1]
+    v = np.stack([np.zeros_like(y), omega * z_rel, -omega * y], axis=1)
+    acc = A.BladeFrameVelocityField(L_z, y_max=2 * cell, cell=cell, window=0.1)
+    for k, blade_z in enumerate((0.0, 0.01, 0.031)):
+        p = p_rel.copy()
+        p[:, 2] = (blade_z + z_rel) % L_z
+        acc.add(p, v, kind, blade_z=blade_z, t=0.05 * k)
+    r = acc.result()
+    zc = 0.5 * (r.z_edges[:-1] + r.z_edges[1:])
+    yc = 0.5 * (r.y_edges[:-1] + r.y_edges[1:])
+    np.testing.assert_allclose(r.velocity[..., 1], omega * zc[:, None] * np.ones(2), atol=1e-15)
+    np.testing.assert_allclose(r.velocity[..., 2], -omega * yc[None, :] * np.ones((8, 1)), atol=1e-15)
+
+
+def test_velocity_field_state_round_trip_continues_bit_for_bit():
+    """Saving the accumulators mid-way (as JSON, as a checkpoint does) and
+    continuing from them gives exactly the uninterrupted result."""
+    import json
+    rng = np.random.default_rng(3)
+    L_z = 0.04
+    snaps = [(rng.uniform([0, 0, 0], [0.01, 0.012, L_z], (50, 3)), rng.normal(size=(50, 3)), rng.uniform(0, L_z))
+             for _ in range(12)]
+    kind = np.full(50, K.LARGE)
+
+    def feed(acc, part, start):
+        for k, (p, v, b) in enumerate(part, start=start):
+            acc.add(p, v, kind, b, t=0.03 * k)
+
+    whole = A.BladeFrameVelocityField(L_z, 0.012, cell=0.004, window=0.1)
+    feed(whole, snaps, 0)
+    first = A.BladeFrameVelocityField(L_z, 0.012, cell=0.004, window=0.1)
+    feed(first, snaps[:5], 0)
+    saved = json.loads(json.dumps(first.state()))
+    second = A.BladeFrameVelocityField(L_z, 0.012, cell=0.004, window=0.1)
+    second.load_state(saved)
+    feed(second, snaps[5:], 5)
+    a, b = whole.result(), second.result()
+    np.testing.assert_array_equal(a.velocity, b.velocity)
+    np.testing.assert_array_equal(a.counts, b.counts)
+
+
+def test_end_segment_starts_the_windows_again_at_the_next_sample():
+    """Two passes of 0.15 s each, 0.05 s apart: with a segment per pass each
+    pass has 2 windows (0-0.1, 0.1-0.15), 4 in all; without, windows would
+    straddle the passes."""
+    acc = A.BladeFrameVelocityField(0.04, 0.008, cell=0.004, window=0.1)
+    p = np.array([[0.0, 0.002, 0.01]])
+    for start in (0.0, 0.2):
+        for t in (0.0, 0.05, 0.12, 0.15):
+            acc.add(p, [[0.0, 0.0, 1.0]], [K.SMALL], 0.0, start + t)
+        acc.end_segment()
+    assert acc.windows == 4
+    assert acc.result().windows.max() == 4
+
+
+def test_unwrap_periodic_recovers_a_trajectory_crossing_the_boundary_exactly():
+    """z(t) = z0 + u t, seen wrapped into [0, L_z): unwrapping restores it
+    exactly (dyadic numbers, so no rounding), forwards and backwards, across
+    several periods, as long as each step is under L_z/2."""
+    L_z = 0.25
+    t = np.arange(40) * 0.125
+    z0 = np.array([0.1875, 0.0625])
+    u = np.array([0.5, -0.375])
+    true = z0[None, :] + u[None, :] * t[:, None]
+    got = A.unwrap_periodic(np.mod(true, L_z), L_z)
+    np.testing.assert_array_equal(got - got[0], true - true[0])
+    assert true[-1, 0] - true[0, 0] > 4 * L_z  # crossed the boundary several times
+
+
+def test_band_tracers_pick_both_species_in_each_band():
+    h, L_z = 0.04, 0.2
+    p = np.array([[0, 0.9 * h, 0.05], [0, 0.9 * h, 0.06], [0, 0.2 * h, 0.05], [0, 0.9 * h, 0.15],
+                  [0, 0.5 * h, 0.05]])
+    kind = np.array([K.SMALL, K.LARGE, K.LARGE, K.SMALL, K.SMALL])
+    particle, species, band = A.band_tracers(p, kind, 0.0, h, [(0.85, 0.95), (0.15, 0.25)], (0.0, 0.1), 0.0, L_z)
+    assert particle.tolist() == [0, 1, 2] and species.tolist() == [0, 1, 1] and band.tolist() == [0, 0, 1]

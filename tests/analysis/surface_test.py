@@ -125,3 +125,49 @@ def test_fixed_window_is_the_standard_fractions_of_L_z():
     fallback = A.detect_blade_region(z, h, 0.2, L_Z)  # flat surface: the same window
     standard = A.fixed_window(0.2, L_Z)
     assert (fallback.z_min, fallback.z_max) == (standard.z_min, standard.z_max)
+
+
+# ---------------------------------------------------------------- blade frame, bump, wavelength
+
+def test_blade_frame_profile_is_the_lab_profile_shifted_by_the_blade():
+    """A profile on a 20-bin grid, the blade on a bin centre: reading it at the
+    blade-frame grid returns the same values rolled by the blade's bin, exactly."""
+    L_z, n = 0.2, 20
+    z = (np.arange(n) + 0.5) * L_z / n
+    height = np.arange(n, dtype=float)
+    z_rel = A.blade_frame_grid(L_z, L_z / n)
+    blade_z = z[7] - 0.5 * L_z / n  # a bin edge: the blade-frame centres fall on lab centres
+    got = A.blade_frame_profile(z, height, blade_z, L_z, z_rel)
+    np.testing.assert_allclose(got, np.roll(height, -(7 - n // 2)), atol=1e-12)
+
+
+def test_bump_peak_finds_the_highest_point_near_the_blade():
+    L_z = 0.2
+    z_rel = A.blade_frame_grid(L_z, 0.01)
+    height = 0.04 + 0.006 * np.exp(-((z_rel - 0.025) / 0.01) ** 2)
+    height[z_rel < -0.09] = 0.08  # far behind the blade: not the bump
+    bump, where = A.bump_peak(z_rel, height, 0.04, L_z)
+    assert where == pytest.approx(0.025) and bump == pytest.approx(0.006, rel=1e-12)
+
+
+def test_dominant_wavelength_of_a_sinusoidal_layer():
+    """thickness = t0 + a sin(2 pi k z / L_z + phase): the FFT gives L_z/k and a
+    exactly (to rounding) for any phase, a wavelength that does not divide the
+    grid too; a flat layer has no peak."""
+    L_z, n = 0.228, 57
+    z = (np.arange(n) + 0.5) * L_z / n
+    for k, phase in ((1, 0.0), (3, 1.1), (7, -2.0)):
+        lam, amp = A.dominant_wavelength(0.012 + 0.004 * np.sin(2 * np.pi * k * z / L_z + phase), L_z)
+        assert lam == pytest.approx(L_z / k, rel=1e-12) and amp == pytest.approx(0.004, rel=1e-9)
+    lam, amp = A.dominant_wavelength(np.full(n, 0.008), L_z)
+    assert math.isnan(lam) and amp == 0.0
+
+
+def test_outside_length_of_a_span_against_the_blade_window():
+    L_z = 0.2
+    window = A.blade_window(0.195, L_z, 0.01, 0.02)  # [0.185, 0.015], wraps
+    assert window.method == "window" and window.length == pytest.approx(0.03)
+    inside = A.fixed_blade_region(0.195, L_z, 0.005, 0.01)
+    assert A.outside_length(inside, window) == pytest.approx(0.0, abs=1e-15)
+    longer = A.fixed_blade_region(0.195, L_z, 0.02, 0.05)  # 0.01 behind and 0.03 ahead uncovered
+    assert A.outside_length(longer, window) == pytest.approx(0.04, abs=1e-12)
