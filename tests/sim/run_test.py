@@ -14,12 +14,14 @@ import textwrap
 import numpy as np
 import pytest
 
+from bladeseg import analysis as A
 from bladeseg import kinds as K
 from bladeseg.sim import run as R
+from bladeseg.sim.measure import blade_z_of
 from bladeseg import config as S
 from support import same_metrics, tiny_scene
 
-# tiny settles about 8 % shallower than its target h: the runner warns (tested once below)
+# tiny (seed 0) settles about 8 % shallower than its target h: the runner warns (tested below)
 pytestmark = pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning")
 
 
@@ -121,16 +123,32 @@ def test_snapshots_npz_dump_and_vtk(straight):
     assert f"POINTS {n} double".encode() in vtk and b"SCALARS radius double" in vtk
 
 
+def assert_settled_like_a_random_packing(scene, settle):
+    """What a settled bed must be, from physics: a random packing of
+    frictional spheres, no looser than random loose packing (phi ~ 0.55,
+    Onoda & Liniger 1990) and no denser than the random close packing of a
+    2:1 size mixture (below ~0.70); its depth follows from mass conservation,
+    depth phi_measured = h phi_target (phi_target sets the particle count), to
+    within a small radius (the free surface of a random packing is rough on
+    the particle scale)."""
+    assert 0.55 <= settle["packing_fraction"] <= 0.70, settle
+    mass_conserving = scene.bed.packing_fraction / settle["packing_fraction"] * scene.h
+    assert abs(settle["measured_depth"] - mass_conserving) < scene.bed.d_small / 2, settle
+
+
 def test_create_reports_the_settled_bed_and_warns_about_its_depth(straight, tmp_path):
+    """A particle count set for phi_target = 0.45 gives a depth of at most
+    0.45/0.55 = 0.82 h plus the surface roughness (d_S/2 = 0.125 h here), more
+    than 5 % shallower than h: the runner must warn."""
+    assert_settled_like_a_random_packing(straight["scene"], straight["run"].settle)
     with pytest.warns(UserWarning, match="from the target h"):
-        run = R.Run.create(tiny_scene(), tmp_path / "zero", passes=0, console=False)
+        run = R.Run.create(tiny_scene("bed.packing_fraction=0.45"), tmp_path / "loose", passes=0,
+                           console=False)
     run.run()
-    settle = run.settle
-    assert settle["measured_depth"] == pytest.approx(run.scene.h, rel=0.15)
-    assert 0.55 < settle["packing_fraction"] < 0.7
-    assert abs(settle["depth_relative_error"]) > R.DEPTH_TOLERANCE
-    assert [r["pass"] for r in R.read_metrics(tmp_path / "zero")] == [0]
-    assert "WARNING" in (tmp_path / "zero" / "run.log").read_text()
+    assert_settled_like_a_random_packing(run.scene, run.settle)
+    assert run.settle["depth_relative_error"] < -R.DEPTH_TOLERANCE
+    assert [r["pass"] for r in R.read_metrics(tmp_path / "loose")] == [0]
+    assert "WARNING" in (tmp_path / "loose" / "run.log").read_text()
     run.close()
 
 
@@ -278,28 +296,55 @@ def test_resume_extends_a_finished_run(straight, tmp_path):
 
 # ---------------------------------------------------------------- a real tiny run: large particles rise
 
+def mixed_bed_spread(scene, particles, rng, draws=1000):
+    """Standard deviation of Y_CM in a mixed bed of this size: the sizes (radius
+    and kind together) shuffled over the particles' places, outside the fixed
+    blade window (a few more particles excluded than the runs' detected window,
+    so a slightly larger spread)."""
+    bed = particles.kind < K.FIRST_KINEMATIC
+    pos, rad, kind = particles.position[bed], particles.radius[bed], particles.kind[bed]
+    outside = A.fixed_window(blade_z_of(particles, scene.L_z), scene.L_z).outside(pos)
+    pos, rad, kind = pos[outside], rad[outside], kind[outside]
+    draws_y = []
+    for _ in range(draws):
+        o = rng.permutation(len(rad))
+        draws_y.append(A.segregation_index(pos, rad[o], kind[o], scene.wall_top).segregation_index)
+    return float(np.std(draws_y))
+
+
+@pytest.mark.slow
 def test_tiny_run_segregates(tmp_path):
-    """Measured (8 passes, seeds 0-4, 2 CPU threads): Y_CM starts at 0.08-0.27
-    in the settled tiny bed (two large diameters deep, so the wall and the
-    surface already sort by size a little) and reaches 0.6-0.7 over passes
-    5-8; the rise mean(Y_CM, N = 5..8) - Y_CM(0) was 0.35-0.51, 2.6 to 7.4
-    times the pass-to-pass noise (std of successive differences / sqrt 2 over
-    N = 1..8, an overestimate since it includes the trend). The mean of
-    seeds 0 and 1 rose by 0.36 with a noise of 0.12 (3.2 times). The test asks
-    the mean of seeds 0 and 1 for a rise of at least 0.25, at least 2.5 times
-    the per-pass noise and at least 5 times the standard error of the late
-    mean (noise / 2)."""
-    series = []
-    for seed in (0, 1):
+    """Large particles rise, tested against the null hypothesis that the blade
+    does not sort by size. Without a size-selective mechanism the blade could
+    at most stir the bed towards a mixed state, whose Y_CM scatters about 0
+    by finite-size sampling alone, with a spread sigma_0 computed here by
+    shuffling the sizes over the final particles' places (0.18 for tiny's
+    ~200 bed particles outside the fixed window). Over n independent seeds, with Y_late the mean over
+    passes 5-8 (treated as one draw, conservatively):
+
+    * mean(Y_late) > z sigma_0 / sqrt(n): the end state is more segregated
+      than a mixed bed of this size shows by chance;
+    * mean(Y_late - Y_0) > z sqrt(2) sigma_0 / sqrt(n): the rise exceeds the
+      sampling noise of two independent configurations;
+
+    z = 3.09 is the one-sided normal quantile for p = 0.001. n = 4 seeds so
+    that the rise test has power: measured (2 threads, f64) the per-seed rise
+    was 0.30-0.52 (seeds 0-4) against sqrt(2) sigma_0 = 0.25; seeds 0-3 gave
+    mean(Y_late) = 0.64 (threshold 0.27) and mean rise 0.49 (threshold 0.39)."""
+    z = 3.09
+    rng = np.random.default_rng(12345)
+    late, rise, spread = [], [], []
+    for seed in (0, 1, 2, 3):
         run = R.run_scene(tiny_scene(f"seed={seed}"), tmp_path / f"seed{seed}", passes=8, console=False)
         y = run.metrics_arrays()["segregation_index"]
         assert len(y) == 9 and np.all(np.isfinite(y))
-        series.append(y)
+        late.append(y[5:].mean())
+        rise.append(y[5:].mean() - y[0])
+        spread.append(mixed_bed_spread(run.scene, run.engine.particles(), rng))
         run.close()
-    y = np.mean(series, axis=0)
-    rise = y[5:].mean() - y[0]
-    noise = np.std(np.diff(y[1:]), ddof=1) / np.sqrt(2)
-    print(f"tiny Y_CM (mean of seeds 0, 1): {np.round(y, 3).tolist()}; rise {rise:.3f}, noise {noise:.3f}")
-    assert rise >= 0.25, y
-    assert rise >= 2.5 * noise, (rise, noise, y)
-    assert rise >= 5 * noise / np.sqrt(len(y[5:])), (rise, noise, y)
+    n = len(late)
+    sigma0 = float(np.sqrt(np.mean(np.square(spread))))
+    print(f"tiny: Y_late {np.round(late, 3).tolist()}, rise {np.round(rise, 3).tolist()}, "
+          f"mixed-bed sigma_0 {sigma0:.3f}")
+    assert np.mean(late) > z * sigma0 / np.sqrt(n), (late, sigma0)
+    assert np.mean(rise) > z * np.sqrt(2) * sigma0 / np.sqrt(n), (rise, sigma0)
