@@ -21,7 +21,7 @@ from bladeseg.io.atomic import atomic_write
 from bladeseg.io.flow import FLOW_DIR
 
 __all__ = ["FIGURES_DIR", "FORMATS", "DEFAULT_FORMATS", "FLOW_DIR", "FigureSkipped", "RunInfo", "new_figure",
-           "save_figure", "run_info", "require_file", "read_input", "pass_colours", "pass_colourbar",
+           "save_figure", "run_info", "require_file", "read_input", "pass_colours", "pass_colourbar", "integer_ticks",
            "choose_passes", "scalar"]
 
 FIGURES_DIR = "figures"
@@ -155,4 +155,11 @@ def pass_colourbar(fig, ax, norm, cmap, label: str = "pass N [-]"):
     from matplotlib.cm import ScalarMappable
     bar = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax)
     bar.set_label(label)
+    integer_ticks(bar.ax.yaxis)
     return bar
+
+
+def integer_ticks(axis):
+    """Whole-number ticks on a pass-number ``axis`` (``ax.xaxis``, a colour bar's ``ax.yaxis``)."""
+    from matplotlib.ticker import MaxNLocator
+    axis.set_major_locator(MaxNLocator(integer=True))

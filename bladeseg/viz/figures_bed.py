@@ -13,8 +13,8 @@ import numpy as np
 
 from bladeseg.errors import RunError
 from bladeseg.io.profiles import read_profiles
-from bladeseg.viz.figures_base import (FigureSkipped, choose_passes, new_figure, pass_colourbar, pass_colours,
-                                       read_input, require_file, run_info)
+from bladeseg.viz.figures_base import (FigureSkipped, choose_passes, integer_ticks, new_figure, pass_colourbar,
+                                       pass_colours, read_input, require_file, run_info)
 
 __all__ = ["ycm_figure", "ycm_from_run", "ycm_series", "ycm_comparison_figure", "ycm_comparison_from_runs",
            "profiles_figure", "profiles_from_run"]
@@ -63,6 +63,7 @@ def ycm_figure(N: Sequence[float], Y: Sequence[float], fit: Optional[dict] = Non
     elif title:
         ax.set_title(title, fontsize=10)
     ax.set_xlabel("passes N [-]")
+    integer_ticks(ax.xaxis)
     ax.set_ylabel("segregation index $Y_{CM}$ [-]")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
@@ -121,6 +122,7 @@ def ycm_comparison_figure(series: Sequence[dict]):
         if curve is not None:
             ax.plot(*curve, "-", lw=1, color=colour, gid=f"fit_{i}")
     ax.set_xlabel("passes N [-]")
+    integer_ticks(ax.xaxis)
     ax.set_ylabel("segregation index $Y_{CM}$ [-]")
     ax.set_title(f"$Y_{{CM}}(N)$ of {len(series)} runs (lines: exponential fits)", fontsize=10)
     ax.grid(alpha=0.3)

@@ -15,8 +15,8 @@ from typing import Optional, Sequence
 import numpy as np
 
 from bladeseg.io import flow as F
-from bladeseg.viz.figures_base import (FigureSkipped, new_figure, pass_colourbar, pass_colours, read_input,
-                                       run_info, scalar)
+from bladeseg.viz.figures_base import (FigureSkipped, integer_ticks, new_figure, pass_colourbar, pass_colours,
+                                       read_input, run_info, scalar)
 
 __all__ = ["velocity_field_figure", "velocity_field_from_run", "mean_speed_figure", "mean_speed_from_run",
            "bump_figure", "bump_from_run", "draw_blade"]
@@ -121,24 +121,25 @@ def mean_speed_figure(passes: Sequence[int], mean_speed_over_vb: Sequence[float]
                       window: Optional[tuple] = None, h_b: Optional[float] = None, h: Optional[float] = None):
     """``|v| / v_b`` averaged through the depth near the blade, per pass;
     ``window``: the streamwise window (lo, hi) of ``z_rel`` [m], named in the
-    title with ``h`` [m]; the dashed line is ``h_b / h`` (the study's linear
-    trend is in ``h_b / h``)."""
+    title in units of ``h`` [m], with ``h_b / h`` (the study finds the mean
+    speed linear in it, so runs are compared at their ``h_b / h``)."""
     passes = np.asarray(passes, dtype=float)
     speed = np.asarray(mean_speed_over_vb, dtype=float)
     fig = new_figure()
     ax = fig.add_subplot()
-    ax.plot(passes, speed, "o-", color="C0", label="measured $|v| / v_b$", gid="mean_speed")
-    if h_b and h and h > 0:
-        ax.axhline(h_b / h, color="0.5", ls="--", lw=1, label=f"$h_b / h$ = {h_b / h:.3g} (reference)")
+    ax.plot(passes, speed, "o-", color="C0", gid="mean_speed")
     ax.set_xlabel("pass N [-]")
+    integer_ticks(ax.xaxis)
     ax.set_ylabel("mean speed $|v| / v_b$ [-]")
     title = "mean particle speed near the blade, through the depth"
+    details = []
     if window is not None and h:
-        title += f"\nwindow $z_{{rel}}$ in [{window[0] / h:.2f}, {window[1] / h:.2f}] h"
-    ax.set_title(title, fontsize=10)
+        details.append(f"window $z_{{rel}}$ in [{window[0] / h:.2f}, {window[1] / h:.2f}] h")
+    if h_b and h:
+        details.append(f"$h_b / h$ = {h_b / h:.3g}")
+    ax.set_title(title + ("\n" + ", ".join(details) if details else ""), fontsize=10)
     ax.set_ylim(bottom=0.0)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
     return fig
 
 
@@ -187,10 +188,11 @@ def bump_figure(passes: Sequence[int], z_rel: Sequence[float], height: np.ndarra
     if bump_height is not None:
         right = fig.add_subplot(1, 2, 2)
         right.plot(passes, np.asarray(bump_height, dtype=float) / h_b, "o-", color="C3", gid="bump_height")
+        right.axhline(0.0, color="0.6", lw=0.8)
         right.set_xlabel("pass N [-]")
+        integer_ticks(right.xaxis)
         right.set_ylabel("bump height / $h_b$ [-]")
         right.set_title("bump height above the undisturbed level", fontsize=10)
-        right.set_ylim(bottom=0.0)
         right.grid(alpha=0.3)
     return fig
 

@@ -12,7 +12,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from bladeseg.io import flow as F
-from bladeseg.viz.figures_base import FigureSkipped, new_figure, read_input, run_info, scalar
+from bladeseg.viz.figures_base import FigureSkipped, integer_ticks, new_figure, read_input, run_info, scalar
 
 __all__ = ["SPECIES_NAMES", "trajectories_figure", "trajectories_from_run", "layer_figure",
            "layer_from_run"]
@@ -108,6 +108,7 @@ def layer_figure(passes: Sequence[int], z: Sequence[float], thickness: np.ndarra
         ax.legend(fontsize=8, loc="upper right")
     ax.set_xlabel("streamwise position $z$ [mm] (lab frame)")
     ax.set_ylabel("pass N [-]")
+    integer_ticks(ax.yaxis)
     title = "streamwise pattern: top-layer thickness along z"
     if wavelength is not None and len(wavelength) and math.isfinite(float(np.asarray(wavelength)[-1])):
         title += f"\ndominant wavelength at N = {int(passes[-1])}: {float(np.asarray(wavelength)[-1]) * 1e3:.1f} mm"
