@@ -41,13 +41,15 @@ def run(args) -> int:
 
 
 def format_table(checks) -> str:
-    """One line per check (expected, measured, error, tolerance, pass/FAIL) and the count passed."""
+    """One line per check (expected, measured, error, tolerance, pass/FAIL, and
+    the check's note, e.g. the phase of a worst case) and the count passed."""
     width = max([len(f"{c.case}: {c.quantity}") for c in checks] + [10])
     lines = [f"{'check'.ljust(width)}  {'expected':>12}  {'measured':>12}  {'error':>9}  {'tolerance':>9}  result"]
     for c in checks:
         label = f"{c.case}: {c.quantity}".ljust(width)
+        note = getattr(c, "note", "")
         lines.append(f"{label}  {c.expected:12.6g}  {c.measured:12.6g}  {c.error:9.3g}  {c.tolerance:9.3g}  "
-                     f"{'pass' if c.passed else 'FAIL'}")
+                     f"{'pass' if c.passed else 'FAIL'}" + (f"  ({note})" if note else ""))
     n_fail = sum(not c.passed for c in checks)
     lines.append(f"{len(checks) - n_fail}/{len(checks)} checks passed")
     return "\n".join(lines)

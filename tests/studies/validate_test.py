@@ -1,26 +1,58 @@
 """The analytic cases of ``bladeseg validate``: each measured quantity must
-match its analytic reference within the stated tolerance."""
+match its analytic reference within the tolerance its case states and
+derives (docstrings of bladeseg.studies.validate_*). Run in the session's
+precision: ``python3 -m pytest -q -m physics --precision f32`` runs them in f32."""
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
 import pytest
 
 from bladeseg.studies import validate as V
 
 
-@pytest.mark.parametrize("case", list(V.CASES))
-def test_analytic_case(case):
-    checks = V.CASES[case]()
+def _assert_passed(checks):
     assert checks
     for c in checks:
         assert c.passed, (f"{c.case}: {c.quantity}: expected {c.expected:.6g}, measured {c.measured:.6g}, "
-                          f"error {c.error:.3g} > tolerance {c.tolerance:.3g}")
+                          f"error {c.error:.3g} > tolerance {c.tolerance:.3g} {c.note}")
 
 
-def test_impact_error_shrinks_with_dt():
-    errs = []
+@pytest.mark.physics
+@pytest.mark.parametrize("case", list(V.CASES))
+def test_analytic_case(case):
+    _assert_passed(V.CASES[case]())
+
+
+@pytest.mark.physics
+def test_impact_errors_are_first_order_in_dt():
+    """The worst-phase duration and restitution errors (phase_scan) halve with
+    each halving of dt: first order, as derived in validate_impacts (a scheme
+    or detection of second order would quarter them, a broken one would not
+    shrink). The observed ratio log2(err(dt) / err(dt/2)) must lie within
+    0.25 of 1: the coefficient of the leading term moves a little with the
+    phase grid (steps per contact change where the contact ends)."""
+    worst = {}
     for ratio in (25, 50, 100):
-        duration, restitution = V.impact(1.0, tc_over_dt=ratio)
-        errs.append((duration.error, restitution.error))
-    assert errs[2][0] < errs[0][0] and errs[2][1] < errs[0][1]
-    assert errs[1][0] < 0.005 and errs[1][1] < 0.005
+        checks = V.phase_scan(tc_over_dt=ratio, phases=10)
+        worst[ratio] = [c.error for c in checks]
+    for coarse, fine in ((25, 50), (50, 100)):
+        orders = np.log2(np.array(worst[coarse]) / np.array(worst[fine]))
+        assert np.all(np.abs(orders - 1) < 0.25), (coarse, fine, orders)
+
+
+def test_damped_impact_tolerance_rejects_a_dropped_gamma_term():
+    """Without gamma_n^2 in k_n the eps = 0.3 contact would last
+    1 / sqrt(1 - (ln eps / pi)^2) = 1.083 t_c and restitute eps^1.083 = 0.2715:
+    both outside the tolerances of impact-damped at t_c/50, even after the
+    correct code's own first-order errors (-1.1 % duration, +0.7 % restitution)."""
+    from bladeseg.studies.validate_impacts import duration_tolerance, restitution_tolerance
+    eps = 0.3
+    stretch = 1 / math.sqrt(1 - (math.log(eps) / math.pi) ** 2)
+    assert abs(stretch * (1 - 0.011) - 1) > duration_tolerance(eps, 1 / 50)
+    assert abs(eps ** stretch * (1 + 0.007) / eps - 1) > restitution_tolerance(eps, 1 / 50)
 
 
 def test_check_can_fail():
@@ -29,16 +61,21 @@ def test_check_can_fail():
     assert not V.Check("x", "q", 1.0, float("nan"), 1.0).passed
 
 
+F32_CASES = ["impact-unequal", "impact-wall", "impact-damped", "slide-to-roll", "tangential-spring",
+             "spin-transfer", "angular-momentum", "momentum", "blade-kinematics", "periodic-history"]
+
+
+@pytest.mark.slow
 def test_single_precision_passes_the_same_checks():
-    """f32 mode (f64 positions, f32 velocities/forces/history) in its own process."""
-    import json
-    import subprocess
-    import sys
-    cases = ["impact-unequal", "impact-wall", "slide-to-roll", "momentum", "blade-kinematics", "periodic-history"]
+    """f32 mode (f64 positions, f32 velocities/forces/history) in its own process,
+    through the command line; every check of these cases passes (CI runs f64 only)."""
     cmd = [sys.executable, "-m", "bladeseg", "validate", "--precision", "f32", "--json", "--threads", "1"]
-    for c in cases:
+    for c in F32_CASES:
         cmd += ["--case", c]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     checks = json.loads(out.stdout[out.stdout.index("["):])
-    assert len(checks) >= 2 * len(cases) and all(c["passed"] for c in checks)
+    assert {c["case"] for c in checks} >= {"head-on, eps 0.3, phase 0.37", "angular momentum, oblique sliding "
+                                           "impact of spinning spheres"}
+    failed = [c for c in checks if not c["passed"]]
+    assert not failed, failed
