@@ -9,6 +9,8 @@ show inline in Jupyter, and ``fig.savefig`` picks the Agg (PNG) or SVG canvas.
 """
 from __future__ import annotations
 
+import functools
+import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,10 +37,25 @@ class FigureSkipped(Exception):
     """A figure whose input is missing or unusable; ``str()`` is the one-line reason."""
 
 
+@functools.lru_cache(maxsize=None)
+def _notebook_figure_class():
+    """A :class:`matplotlib.figure.Figure` that shows itself as a PNG in Jupyter
+    (``_repr_png_``) even where pyplot, and with it the inline backend, was never
+    imported. Made on first use, so importing this module imports no matplotlib."""
+    from matplotlib.figure import Figure
+
+    class RunFigure(Figure):
+        def _repr_png_(self):
+            buffer = io.BytesIO()
+            self.savefig(buffer, format="png", dpi=PNG_DPI)
+            return buffer.getvalue()
+
+    return RunFigure
+
+
 def new_figure(width: float = 6.4, height: float = 4.2):
     """A pyplot-free figure with constrained layout (``width``, ``height`` in inches)."""
-    from matplotlib.figure import Figure
-    return Figure(figsize=(width, height), layout="constrained")
+    return _notebook_figure_class()(figsize=(width, height), layout="constrained")
 
 
 def save_figure(fig, directory: Union[str, Path], stem: str, formats: Sequence[str] = DEFAULT_FORMATS) -> list:

@@ -2,9 +2,10 @@
 when :meth:`Run.run` ends, so every run directory ends with its figures.
 
 Its trigger is :class:`~bladeseg.sim.triggers.Never`: it writes nothing while
-the run advances. An interrupted run (Ctrl-C) writes none (``bladeseg
-figures RUN_DIR`` draws them at any time); a resumed run draws them again
-when it ends, replacing every figure and removing those whose input is gone.
+the run advances. When attached (a new run, an overwritten one or a resume)
+it removes the figures already in ``figures/``, which describe an earlier
+state of the directory; an interrupted run (Ctrl-C) draws none (``bladeseg
+figures RUN_DIR`` draws them at any time).
 """
 from __future__ import annotations
 
@@ -28,6 +29,16 @@ class FiguresWriter(Writer):
         super().__init__(Never())
         from bladeseg.viz.figures import parse_formats
         self.formats = parse_formats(formats)
+
+    def attach(self, run) -> None:
+        # figures of an earlier run in this directory (an overwritten run, or the part a
+        # resume continues) would not describe this one: drawn again when it ends
+        from bladeseg.viz.figures import figure_stems
+        stale = figure_stems(Path(run.out_dir) / FIGURES_DIR)
+        for path in stale:
+            path.unlink()
+        if stale:
+            run.log(f"figures: removed {len(stale)} files of the run before; drawn again when this one ends")
 
     def write(self, run, moment, record) -> None:
         """Nothing: the figures are drawn in :meth:`finish`."""

@@ -6,7 +6,10 @@ them when a run ends. The inputs come from ``support.fake_run_dir`` (the
 repo's own writers) or are built here; the expected values are the inputs
 transformed by hand, never the code's own output."""
 import math
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import imageio.v3 as iio
 import numpy as np
@@ -17,6 +20,7 @@ from matplotlib.quiver import Quiver
 
 from support import fake_run_dir
 
+from bladeseg import config as S
 from bladeseg.analysis import exponential_model
 from bladeseg.errors import RunError
 from bladeseg.io import flow as F
@@ -245,10 +249,17 @@ class RunStandIn:
 
 def test_figures_writer_draws_at_the_end_not_when_interrupted(tmp_path):
     fake_run_dir(tmp_path, passes=3, flow=False)
+    (tmp_path / "figures").mkdir()
+    (tmp_path / "figures" / "bump.svg").write_text("<svg/>")       # of an earlier run in this directory
+    (tmp_path / "figures" / "notes.txt").write_text("mine")        # not a figure: kept
     run = RunStandIn(tmp_path)
     writer = FiguresWriter(formats="png")
+    writer.attach(run)
+    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == ["notes.txt"]
+    (tmp_path / "figures" / "notes.txt").unlink()
+    run.lines.clear()
     writer.finish(run, interrupted=True)
-    assert not (tmp_path / "figures").exists() and "interrupted" in run.lines[0]
+    assert not any((tmp_path / "figures").iterdir()) and "interrupted" in run.lines[0]
     writer.finish(run, interrupted=False)
     assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == ["profiles.png", "ycm.png"]
     assert any(line.startswith("figures: skipped velocity_field: no flow/velocity_field.npz") for line in run.lines)
@@ -265,3 +276,37 @@ def test_comparison_of_several_runs(tmp_path):
     np.testing.assert_allclose(by_gid(ax, "ycm_1").get_xdata(), np.arange(6))
     paths, _ = FG.write_comparison([a, b], formats="svg")
     assert paths == [tmp_path / "ycm_comparison.svg"] and ET.parse(paths[0]).getroot().tag.endswith("svg")
+
+
+def test_every_run_gets_the_figures_writer_last():
+    from bladeseg.sim.start import attach_writers
+
+    class Stand:
+        def __init__(self):
+            self.writers, self.out_dir, self.scene = [], Path("/nonexistent-run"), S.preset("tiny")
+
+        def add_writer(self, w):
+            self.writers.append(w)
+
+        def log(self, message):
+            pass
+
+    from bladeseg.sim.outputs import FitWriter, PassLogWriter
+    run = Stand()
+    attach_writers(run, [FitWriter(), PassLogWriter()], frames=False)
+    assert [type(w).__name__ for w in run.writers] == ["FitWriter", "PassLogWriter", "FiguresWriter"]
+    assert run.writers[0].formats == ("png", "svg")
+
+
+def test_figures_need_no_pyplot_and_show_in_notebooks(fake):
+    path, _ = fake
+    code = ("import sys\n"
+            "import bladeseg.viz.figures as FG\n"
+            "assert 'matplotlib' not in sys.modules\n"
+            f"figs = FG.run_figures({str(path)!r})\n"
+            "assert len(figs) == 7 and 'matplotlib.pyplot' not in sys.modules\n"
+            "png = figs['ycm']._repr_png_()\n"
+            "assert png[:8] == bytes([137, 80, 78, 71, 13, 10, 26, 10])\n"
+            "print('ok')\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
