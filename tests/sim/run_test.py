@@ -17,7 +17,7 @@ import pytest
 from bladeseg import analysis as A
 from bladeseg import kinds as K
 from bladeseg.sim import run as R
-from bladeseg.sim.measure import blade_z_of
+from bladeseg.sim.measure import blade_region, blade_z_of
 from bladeseg import config as S
 from support import same_metrics, tiny_scene
 
@@ -60,12 +60,14 @@ def test_run_directory_holds_every_record(straight):
     for r in rows[1:]:
         assert r["wall_seconds"] > 0 and r["particle_steps_per_second"] > 0
         assert r["kinetic_energy"] > 0 and 0 < r["max_overlap"] < run.scene.bed.d_small
-        assert r["region_method"] in ("surface", "fixed")
-        assert 0 < r["region_length"] < run.scene.L_z / 2
+        # the run's one blade window, (behind + ahead) h long at every record
+        rec = run.scene.record
+        assert r["region_method"] == "window"
+        assert r["region_length"] == pytest.approx((rec.region_behind + rec.region_ahead) * run.scene.h)
         assert r["n_large"] > 0 and r["n_small"] > 0
         # the blade is back where it started after each pass (an integer number of steps)
         assert r["blade_z"] == pytest.approx(rows[0]["blade_z"], abs=1e-9)
-    assert rows[0]["region_method"] == "fixed"  # no bump before the blade moves
+    assert rows[0]["region_method"] == "window"  # the same rule before the blade moves
     arrays = run.metrics_arrays()
     np.testing.assert_array_equal(arrays["pass"], [0, 1, 2])
     assert arrays["segregation_index"].dtype == np.float64
@@ -298,12 +300,12 @@ def test_resume_extends_a_finished_run(straight, tmp_path):
 
 def mixed_bed_spread(scene, particles, rng, draws=1000):
     """Standard deviation of Y_CM in a mixed bed of this size: the sizes (radius
-    and kind together) shuffled over the particles' places, outside the fixed
-    blade window (a few more particles excluded than the runs' detected window,
-    so a slightly larger spread)."""
+    and kind together) shuffled over the particles' places outside the run's
+    blade window (the particles Y_CM counts)."""
     bed = particles.kind < K.FIRST_KINEMATIC
     pos, rad, kind = particles.position[bed], particles.radius[bed], particles.kind[bed]
-    outside = A.fixed_window(blade_z_of(particles, scene.L_z), scene.L_z).outside(pos)
+    window, _, _, _ = blade_region(scene, particles, blade_z_of(particles, scene.L_z))
+    outside = window.outside(pos)
     pos, rad, kind = pos[outside], rad[outside], kind[outside]
     draws_y = []
     for _ in range(draws):
@@ -318,8 +320,8 @@ def test_tiny_run_segregates(tmp_path):
     does not sort by size. Without a size-selective mechanism the blade could
     at most stir the bed towards a mixed state, whose Y_CM scatters about 0
     by finite-size sampling alone, with a spread sigma_0 computed here by
-    shuffling the sizes over the final particles' places (0.18 for tiny's
-    ~200 bed particles outside the fixed window). Over n independent seeds, with Y_late the mean over
+    shuffling the sizes over the final particles' places (0.19 for tiny's
+    ~200 bed particles outside the blade window). Over n independent seeds, with Y_late the mean over
     passes 5-8 (treated as one draw, conservatively):
 
     * mean(Y_late) > z sigma_0 / sqrt(n): the end state is more segregated
@@ -329,8 +331,8 @@ def test_tiny_run_segregates(tmp_path):
 
     z = 3.09 is the one-sided normal quantile for p = 0.001. n = 4 seeds so
     that the rise test has power: measured (2 threads, f64) the per-seed rise
-    was 0.30-0.52 (seeds 0-4) against sqrt(2) sigma_0 = 0.25; seeds 0-3 gave
-    mean(Y_late) = 0.64 (threshold 0.27) and mean rise 0.49 (threshold 0.39)."""
+    was 0.30-0.52 (seeds 0-4) against sqrt(2) sigma_0 = 0.27; seeds 0-3 gave
+    mean(Y_late) = 0.64 (threshold 0.29) and mean rise 0.49 (threshold 0.42)."""
     z = 3.09
     rng = np.random.default_rng(12345)
     late, rise, spread = [], [], []
