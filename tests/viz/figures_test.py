@@ -295,7 +295,7 @@ def test_every_run_gets_the_figures_writer_last():
     run = Stand()
     attach_writers(run, [FitWriter(), PassLogWriter()], frames=False)
     assert [type(w).__name__ for w in run.writers] == ["FitWriter", "PassLogWriter", "FiguresWriter"]
-    assert run.writers[0].formats == ("png", "svg")
+    assert run.writers[-1].formats == ("png", "svg")
 
 
 def test_figures_need_no_pyplot_and_show_in_notebooks(fake):
