@@ -17,6 +17,55 @@ def frame_flags(p):
                    "frames at the end")
 
 
+RECORDER_OFF = ("record.bump=false", "record.mean_speed=false", "record.displacement=false",
+                "record.velocity_field_passes=[]", "record.trajectory_passes=[]", "record.layer_passes=[]")
+
+
+def record_flags(p):
+    g = p.add_argument_group("flow recorders (files under RUN_DIR/flow/; the scene's [record] table)")
+    for flag, key in (("--velocity-field-passes", "velocity_field_passes"),
+                      ("--trajectory-passes", "trajectory_passes"), ("--layer-passes", "layer_passes")):
+        g.add_argument(flag, metavar="N,N-M", help=f"passes for record.{key} (e.g. 5 or 5-9 or 0,10,20; "
+                                                  f"'none': off)")
+    g.add_argument("--mean-speed", action="store_true", help="record |v|/v_b near the blade every pass")
+    g.add_argument("--displacement", action="store_true", help="record the tracers' vertical displacement "
+                                                               "every pass")
+    g.add_argument("--no-recorders", action="store_true", help="switch every flow recorder off (the bump too)")
+
+
+def parse_passes(text: str, flag: str) -> list:
+    """``"5"``, ``"5-9"``, ``"0,10,20"`` or ``"none"`` as a sorted list of pass numbers."""
+    if text.strip().lower() in ("none", ""):
+        return []
+    out = set()
+    try:
+        for part in text.split(","):
+            lo, _, hi = part.strip().partition("-")
+            a, b = int(lo), int(hi) if hi else int(lo)
+            if b < a:
+                raise ValueError
+            out.update(range(a, b + 1))
+    except ValueError:
+        raise UsageError(f"{flag} takes pass numbers like 5, 5-9 or 0,10,20; got {text!r}") from None
+    return sorted(out)
+
+
+def record_overrides(args) -> list:
+    """``--set`` assignments of the recorder flags (after ``--no-recorders``)."""
+    out = list(RECORDER_OFF) if args.no_recorders else []
+    for flag, key in (("velocity_field_passes", "velocity_field_passes"), ("trajectory_passes", "trajectory_passes"),
+                      ("layer_passes", "layer_passes")):
+        value = getattr(args, flag)
+        if value is not None:
+            passes = parse_passes(value, "--" + flag.replace("_", "-"))
+            out.append(f"record.{key}=[{','.join(map(str, passes))}]")
+    if args.mean_speed:
+        out.append("record.mean_speed=true")
+    if args.displacement:
+        out.append("record.displacement=true")
+    return out
+
+
 def register(subparsers):
     p = subparsers.add_parser("run", help="settle (cached), drive the blade, record every pass")
     add_scene_flags(p)
@@ -28,6 +77,7 @@ def register(subparsers):
                    help="write a PNG frame into RUN_DIR/frames every DT simulated seconds "
                         "(overrides run.frames_every)")
     frame_flags(p)
+    record_flags(p)
     add_numerics_flags(p)
     p.set_defaults(handler=run)
 
@@ -51,6 +101,7 @@ def frame_options(args):
 
 def run(args) -> int:
     from bladeseg.sim.run import Run
+    args.set = list(getattr(args, "set", None) or []) + record_overrides(args)
     scene = load_scene(args)
     start_runtime(scene.numerics)  # before anything builds Taichi fields
     progress = False if args.no_progress else None

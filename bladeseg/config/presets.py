@@ -7,7 +7,8 @@ from typing import Callable
 
 from bladeseg.config.scene import Scene
 from bladeseg.config.sections import (
-    BedSpec, BladeSpec, ContactSpec, DomainSpec, NumericsSpec, PreparationSpec, RunSpec)
+    SPEC_TRACER_BANDS, BedSpec, BladeSpec, ContactSpec, DomainSpec, NumericsSpec, PreparationSpec, RecordSpec,
+    RunSpec)
 
 STUDY_CASES: dict[float, tuple[tuple[float, ...], float]] = {
     5.7: ((2.5, 5.0, 8.0, 10.0), 9.5),
@@ -32,6 +33,11 @@ def study_case(depth_over_dL: float, height_ratio: float, length_over_h: float) 
                     f"L_z = {length_over_h:g} h, at its settings (L_x = 6 d_L, t_c = 0.5 ms, "
                     f"epsilon = 0.8, mu = 0.4, dt = t_c/50, v_b = 0.1 m/s, blade starts at 3 s).")
     return make
+
+
+DEMO_TRACER_BANDS = tuple((round(0.5 * (lo + hi) - 0.03, 3), round(0.5 * (lo + hi) + 0.03, 3))
+                          for lo, hi in SPEC_TRACER_BANDS)
+"""The demo's tracer bands: the spec's, widened to +-0.03 h about their centres."""
 
 
 def demo() -> Scene:
@@ -64,6 +70,13 @@ def demo() -> Scene:
 
     Frames are on (``run.frames_every = 0.1`` s: 172 side-view frames over the
     30 passes of 0.57 s), so the run directory ends with ``movie.mp4``.
+
+    The flow recorders are on (``flow/``, docs/flow.md): the bump every
+    record, the mean speed and the tracers' vertical displacement every pass,
+    the blade-frame velocity field through passes 5-9, trajectories through
+    pass 5, the top layer at N = 0, 10, 20, 30. The tracer bands are the
+    spec's three, widened to +-0.03 h about their centres: the spec's 0.008 h
+    bands hold one or two particles of each species in this narrow bed.
     """
     return Scene(name="demo",
                  bed=BedSpec(depth_over_dL=5.7),
@@ -72,7 +85,10 @@ def demo() -> Scene:
                  contact=ContactSpec(contact_time=2e-3),
                  numerics=NumericsSpec(tc_over_dt=25.0, skin=1.2e-3),
                  preparation=PreparationSpec(start="rest", max_settle_time=2.0),
-                 run=RunSpec(passes=30, checkpoint_every_passes=5, frames_every=0.1))
+                 run=RunSpec(passes=30, checkpoint_every_passes=5, frames_every=0.1),
+                 record=RecordSpec(mean_speed=True, displacement=True, velocity_field_passes=(5, 6, 7, 8, 9),
+                                   trajectory_passes=(5,), layer_passes=(0, 10, 20, 30),
+                                   trajectory_bands=DEMO_TRACER_BANDS))
 
 
 def tiny() -> Scene:

@@ -52,6 +52,7 @@ from bladeseg.io.checkpoint import CHECKPOINT_FILE, write_checkpoint
 from bladeseg.io.metrics import (COLUMN_NAMES, METRIC_COLUMNS, TIMING_COLUMNS, metrics_as_arrays,
                                  read_metrics)
 from bladeseg.io.profiles import read_profiles
+from bladeseg.io.tables import RunTables
 from bladeseg.io.snapshot import read_dump
 from bladeseg.sim.measure import CONCENTRATION_BIN, DEPTH_TOLERANCE, measure_record
 from bladeseg.sim.outputs import SNAPSHOTS_DIR, refit
@@ -75,7 +76,7 @@ class StopRequested(Exception):
     """Ctrl-C seen between chunks: the loop unwinds and checkpoints."""
 
 
-class Run:
+class Run(RunTables):
     """One scene's engine driven pass after pass, with its run directory.
 
     Make it with :meth:`create` or :meth:`resume`, then call :meth:`run`.
@@ -91,7 +92,8 @@ class Run:
     ``movie.mp4`` from the frames at the end, default True), ``movie_fps``;
     ``pass_callbacks`` (callables ``f(run, row)``, after each pass is
     recorded); ``settle`` (the settling report as a dict, with the measured
-    depth and packing fraction).
+    depth and packing fraction). Tables (extra ``tables``): ``metrics_frame()``,
+    ``profiles_dataset()``, ``flow_dataset()`` (:mod:`bladeseg.io.tables`).
     """
 
     def __init__(self, scene: S.Scene, out_dir: Path, engine, *, blade_start_step: int, passes_done: int,

@@ -1,0 +1,116 @@
+"""What the flow recorders cost: the wall time of demo passes with and without
+them, measured paired.
+
+``python -m bladeseg.studies.recorder_cost [--pairs 3] [--passes 3]`` settles
+the demo (cached), then alternates runs of ``--passes`` passes from the same
+settled bed without any recorder (``[record]`` all off) and with recorders
+(``--with demo``: the demo's own ``[record]`` table; ``--with all``: every
+in-pass recorder on every timed pass, the worst pass the demo has), in one
+process (one Taichi runtime, compiled by a first warm-up run that is not
+counted). Each run's time is the wall time from the start of :meth:`Run.run`
+to its last pass end, every writer fired on the way included, per pass
+(:class:`PassClock`; the end-of-run outputs, e.g. figures, are not a pass's
+cost); frames, snapshots and checkpoints are off in both, so only the
+recorders differ. Prints the per-run times, the medians and the median of
+the paired ratios (with / without), and the same as JSON on the last line.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from bladeseg.sim.triggers import AtStart, Any, EveryPasses
+from bladeseg.sim.writer import Writer
+
+OFF = ["record.bump=false", "record.mean_speed=false", "record.displacement=false",
+       "record.velocity_field_passes=[]", "record.trajectory_passes=[]", "record.layer_passes=[]"]
+COMMON = ["run.frames_every=none", "run.snapshot_every_passes=0", "run.checkpoint_every_passes=0",
+          "run.checkpoint_every_minutes=0"]
+
+
+def variant_overrides(which: str, passes: int) -> list:
+    """``--set`` overrides of the timed variants: ``off``, ``demo`` or ``all``."""
+    if which == "off":
+        return COMMON + OFF
+    if which == "demo":
+        return list(COMMON)
+    every = "[" + ",".join(str(n) for n in range(1, passes + 1)) + "]"
+    return COMMON + ["record.bump=true", "record.mean_speed=true", "record.displacement=true",
+                     f"record.velocity_field_passes={every}", f"record.trajectory_passes={every}",
+                     f"record.layer_passes={every}"]
+
+
+class PassClock(Writer):
+    """Notes the wall clock at the start of :meth:`Run.run` and at every pass
+    end, after every other writer (attached last), so a pass's time holds its
+    stepping and all its writers' work, and none of the end-of-run outputs."""
+    name = "pass_clock"
+
+    def __init__(self):
+        super().__init__(Any(AtStart(), EveryPasses(1, skip_zero=True)))
+        self.times = []
+
+    def write(self, run, moment, record):
+        self.times.append(time.perf_counter())
+
+
+def time_run(scene_name: str, overrides: list, passes: int, where: Path) -> float:
+    """Wall seconds per pass of one run of ``passes`` passes (stepping and every
+    writer that fires during the passes)."""
+    from bladeseg.sim.run import Run
+    run = Run.create(scene_name, where, passes, overrides=overrides, console=False, progress=False, frames=False,
+                     overwrite=True)
+    try:
+        clock = run.add_writer(PassClock())
+        run.run()
+        return (clock.times[-1] - clock.times[0]) / passes
+    finally:
+        run.close()
+
+
+def measure(pairs: int, passes: int, with_: str, scene_name: str = "demo", log=print) -> dict:
+    runs = {"off": [], with_: []}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        time_run(scene_name, variant_overrides(with_, 1), 1, tmp / "warmup")  # compile, settle (cached)
+        for i in range(pairs):
+            order = ("off", with_) if i % 2 == 0 else (with_, "off")
+            for which in order:
+                seconds = time_run(scene_name, variant_overrides(which, passes), passes, tmp / f"{which}{i}")
+                runs[which].append(seconds)
+                log(f"pair {i + 1}: {which:4s} {seconds:.3f} s/pass")
+    ratios = [a / b for a, b in zip(runs[with_], runs["off"])]
+    result = {"scene": scene_name, "passes_per_run": passes, "pairs": pairs, "with": with_,
+              "off_s_per_pass": runs["off"], "with_s_per_pass": runs[with_],
+              "median_off": statistics.median(runs["off"]), "median_with": statistics.median(runs[with_]),
+              "median_ratio": statistics.median(ratios), "ratios": ratios}
+    log(f"median {result['median_off']:.3f} s/pass without, {result['median_with']:.3f} s/pass with "
+        f"({with_}); median paired ratio {result['median_ratio']:.4f}")
+    return result
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bladeseg.studies.recorder_cost", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--pairs", type=int, default=3, help="paired runs (default 3)")
+    ap.add_argument("--passes", type=int, default=3, help="passes per run (default 3)")
+    ap.add_argument("--with", dest="with_", choices=("demo", "all"), default="all",
+                    help="recorders of the timed runs: the demo's [record] table, or all on every pass (default)")
+    ap.add_argument("--threads", type=int, default=None, help="CPU threads")
+    args = ap.parse_args(argv)
+    if args.pairs < 1 or args.passes < 1:
+        print("--pairs and --passes must be at least 1", file=sys.stderr)
+        return 2
+    if args.threads is not None:
+        COMMON.append(f"numerics.threads={args.threads}")
+    result = measure(args.pairs, args.passes, args.with_)
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
