@@ -84,6 +84,57 @@ def test_relative_velocity_includes_surface_rotation():
     assert np.allclose(v, expected, rtol=1e-12)
 
 
+def _distinct_pair_model():
+    """A model whose every kind pair has its own t_c and epsilon (0.3 .. 0.9)."""
+    from bladeseg import kinds as K
+    model = ContactModel()
+    pairs = [(a, b) for a in range(K.N_KINDS) for b in range(a, K.N_KINDS)]
+    for n, (a, b) in enumerate(pairs):
+        model.contact_time_of[K.NAMES[a], K.NAMES[b]] = 0.4e-3 + 0.05e-3 * n
+        model.restitution_of[K.NAMES[a], K.NAMES[b]] = 0.3 + 0.6 * n / (len(pairs) - 1)
+    return model
+
+
+@pytest.mark.physics
+def test_stiffness_table_matches_the_formula_for_every_pair():
+    """k_n / m_eff = (pi / t_c)^2 + (ln eps / t_c)^2 and gamma_n = -ln eps / t_c
+    (spec section 2: the damped oscillator m_eff zeta'' + 2 gamma_n m_eff zeta' +
+    k_n zeta = 0 then has half-period t_c and restitution eps), written here
+    independently of bladeseg, to round-off, for all kind pairs; the scene's
+    copy (stiffness_per_mass, damping_rate) agrees too."""
+    from bladeseg import kinds as K
+    model = _distinct_pair_model()
+    kn, gamma, _ = model.tables()
+    for a in range(K.N_KINDS):
+        for b in range(K.N_KINDS):
+            tc = model.contact_time_of.values[a, b]
+            eps = model.restitution_of.values[a, b]
+            expected = (math.pi / tc) ** 2 + (math.log(eps) / tc) ** 2
+            assert kn[a, b] == pytest.approx(expected, rel=1e-14), (a, b)
+            assert gamma[a, b] == pytest.approx(-math.log(eps) / tc, rel=1e-14), (a, b)
+            assert stiffness_per_mass(tc, eps) == pytest.approx(expected, rel=1e-14)
+            assert damping_rate(tc, eps) == pytest.approx(-math.log(eps) / tc, rel=1e-14)
+
+
+@pytest.mark.physics
+def test_engine_holds_the_pair_tables_the_kernels_read(tolerance):
+    """The fields the force kernel indexes (kn_per_mass[k_i, k_j], gamma_n[k_i, k_j])
+    hold the formula's values for every pair; f32 fields round them to 2^-24."""
+    from bladeseg import kinds as K
+    from bladeseg.engine import Engine
+    from bladeseg.particles import ParticleArrays
+    from bladeseg.space import Box
+    model = _distinct_pair_model()
+    p = ParticleArrays([[0.01, 0.01, 0.01], [0.03, 0.01, 0.03]], [2e-3, 4e-3], [K.SMALL, K.LARGE])
+    e = Engine(p, Box(0.05, 0.05, 0.05), model, dt=1e-5)
+    kn_field, gamma_field = e.state.kn_per_mass.to_numpy(), e.state.gamma_n.to_numpy()
+    e.close()
+    tc, eps = model.contact_time_of.values, model.restitution_of.values
+    rel = tolerance(f64=1e-14, f32=1e-7)
+    assert np.allclose(kn_field, (np.pi / tc) ** 2 + (np.log(eps) / tc) ** 2, rtol=rel, atol=0)
+    assert np.allclose(gamma_field, -np.log(eps) / tc, rtol=rel, atol=0)
+
+
 def test_pair_tables_are_symmetric_and_validated():
     model = ContactModel()
     model.friction_of["large", "wall"] = 0.5
