@@ -189,3 +189,34 @@ def test_module_does_not_import_taichi():
     code = ("import sys, bladeseg.config, bladeseg.build, bladeseg.build.engine_inputs, bladeseg.contact; "
             "assert 'taichi' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=str(Path(__file__).parents[2]))
+
+
+# ---------------------------------------------------------------- the [record] table
+
+def test_record_arrays_round_trip_through_toml_and_json(tmp_path):
+    """Array parameters are written as TOML arrays, read back as tuples, and
+    come out of to_dict as lists (so a checkpoint's JSON scene compares equal)."""
+    import json
+    scene = S.preset("tiny").with_overrides(["record.velocity_field_passes=[5, 6]",
+                                             "record.trajectory_bands=[[0.1, 0.2], [0.7, 0.75]]"])
+    assert scene.record.trajectory_bands == ((0.1, 0.2), (0.7, 0.75))
+    path = scene.to_toml(tmp_path / "s.toml")
+    assert "velocity_field_passes = [5, 6]" in path.read_text()
+    assert Scene.from_toml(path) == scene
+    d = scene.to_dict()
+    assert d["record"]["trajectory_bands"] == [[0.1, 0.2], [0.7, 0.75]]
+    assert json.loads(json.dumps(d)) == d
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["record.region_behind=2.5", "record.region_ahead=2.5"],
+     "record.region_behind + record.region_ahead = 5 h must be shorter than L_z = 5 h"),
+    (["record.region_ahead=2.6"], "record.region_behind and record.region_ahead must be at most L_z/2 = 2.5 h"),
+    (["record.trajectory_window=[1, 3]"], "record.trajectory_window ends 3 h ahead of the blade, beyond L_z/2"),
+    (["record.trajectory_bands=[[0.2]]"], "record.trajectory_bands[0] must be an array of 2 values"),
+    (["record.layer_passes=[1.5]"], "record.layer_passes[0] must be an integer"),
+])
+def test_record_table_refuses_what_does_not_fit_naming_the_key(overrides, message):
+    """Limits: the window and the tracer window are minimum-image distances from the blade (tiny: L_z = 5 h)."""
+    with pytest.raises(ValueError, match=re.escape(message)):
+        S.preset("tiny").with_overrides(overrides)
