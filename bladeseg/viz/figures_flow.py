@@ -43,7 +43,7 @@ def velocity_field_figure(z_rel: Sequence[float], y: Sequence[float], v_z: np.nd
     """The mean velocity field around the blade: arrows ``(v_z, v_y) / v_b`` at
     the cell centres ``(z_rel, y) / h_b`` over the colour of the mean-velocity
     magnitude ``|<v>| / v_b`` (``v_x`` included when given), the blade drawn,
-    the settled depth ``h`` dashed. Fields are ``(n_y, n_z)``, NaN where a
+    the bed depth ``h`` (the scene's target depth) dashed. Fields are ``(n_y, n_z)``, NaN where a
     cell had no samples (left blank). ``z_range``: (lo, hi) of ``z_rel`` [m]
     to draw (default all cells); ``blade_width`` [m]."""
     z_rel, y = np.asarray(z_rel, dtype=float), np.asarray(y, dtype=float)
@@ -87,7 +87,7 @@ def velocity_field_figure(z_rel: Sequence[float], y: Sequence[float], v_z: np.nd
     draw_blade(ax, (blade_width / h_b) if blade_width else BLADE_WIDTH_OVER_HB)
     ax.axhline(0.0, color="0.5", lw=1.0)
     if h is not None and math.isfinite(h):
-        ax.axhline(h / h_b, color="0.6", ls="--", lw=1.0, label="settled depth h")
+        ax.axhline(h / h_b, color="0.6", ls="--", lw=1.0, label="bed depth h")
     ax.set_aspect("equal")
     ax.set_xlabel("$(z - z_{blade}) / h_b$ [-] (blade moves to +z)")
     ax.set_ylabel("height above the wall top $y / h_b$ [-]")
