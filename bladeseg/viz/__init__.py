@@ -7,13 +7,16 @@ Names are imported lazily (``import bladeseg.viz`` starts no Taichi):
 :func:`write_movie`, :func:`write_run_movie`, :func:`run_frame_paths`
 (:mod:`.movie`); :class:`NotebookWatcher`, :func:`current_frame`
 (:mod:`.notebook`); :func:`snapshot_frames`, :func:`snapshot_paths`
-(:mod:`.snapshots`).
+(:mod:`.snapshots`); :func:`run_figures`, :func:`write_figures`
+(:mod:`.figures`), :class:`FiguresWriter` (:mod:`.figures_writer`).
 
 Modules: ``camera`` (camera, layout, framing), ``colours``, ``ggui`` (GGUI
 backend, window pool), ``raster`` (numpy fallback), ``overlays`` (text,
 legend, scale bar, blade marker), ``renderer``, ``run_view`` (what a run's
 frame shows), ``frames``, ``snapshots``, ``movie``, ``notebook``, ``live``
-(the viewer window), ``benchmark``.
+(the viewer window), ``figures`` (the run's figures; ``figures_base``,
+``figures_bed``, ``figures_flow``, ``figures_pattern``, ``figures_writer``),
+``benchmark``.
 """
 from bladeseg.lazy import lazy_attributes
 
@@ -23,6 +26,7 @@ _LAZY = {
     "MovieWriter": "movie", "write_movie": "movie", "write_run_movie": "movie", "run_frame_paths": "movie",
     "NotebookWatcher": "notebook", "current_frame": "notebook",
     "snapshot_frames": "snapshots", "snapshot_paths": "snapshots",
+    "run_figures": "figures", "write_figures": "figures", "FiguresWriter": "figures_writer",
 }
 
 __all__ = list(_LAZY)
