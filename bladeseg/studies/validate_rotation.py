@@ -42,7 +42,7 @@ def angular_momentum(contact_time=0.5e-3, restitution=0.8, friction=0.4, tc_over
     and the check allows twice that (the attractive end of the contact adds
     0.9 % to sum |f_n| dt at eps = 0.8; the normal turns a little during
     contact). A wrong sign of the partner torque would leave 2 R_j |J_t|,
-    2 R_j / zeta_max (about 40) times more."""
+    2 R_j / zeta_max (30-45) times more."""
     r = np.array([2e-3, 3e-3])
     dt = contact_time / tc_over_dt
     closing = 1.0

@@ -94,7 +94,7 @@ def tangential_oscillation(kick_over_limit=0.2, contact_time=0.5e-3, restitution
       s'' + 2 gamma_n s' + ((pi/t_c)^2 + gamma_n^2) s = 0,
     the normal contact's own oscillator: s crosses zero every t_c and each
     swing is epsilon times the one before. (With k_t = k_n the half-period would
-    be 0.53 t_c; with gamma_t = gamma_n each swing would be eps^3.5 = 0.46 of the last.)
+    be 0.53 t_c; with gamma_t = gamma_n each swing would be 0.45 of the last.)
 
     Stick regime: the largest spring force, about k_t v0 / (pi/t_c) = 2/7 m (pi/t_c) v0,
     must stay below mu m g; v0 is ``kick_over_limit`` of the v0 where they are
