@@ -208,18 +208,16 @@ def test_missing_inputs_skip_with_reasons_and_remove_stale_files(fake, tmp_path)
     src, _ = fake
     path = tmp_path / "run"
     fake_run_dir(path)
-    FG.write_figures(path, formats="png")
+    FG.write_figures(path, formats="png", only=["ycm", "profiles", "bump", "mean_speed"])
     assert (path / "figures" / "bump.png").exists()
     (path / "flow" / F.BUMP_NPZ).unlink()
     (path / "flow" / F.trajectory_name(2)).unlink()
     (path / "profiles.npz").unlink()
-    report = FG.write_run_figures(path, formats=["png"])
+    report = FG.write_run_figures(path, formats=["png"], only=["ycm", "profiles", "trajectories", "bump"])
     assert report.skipped == {"profiles": "no profiles.npz", "trajectories": "no flow/trajectories_passNNNN.npz",
                               "bump": "no flow/bump.npz"}
-    assert not (path / "figures" / "bump.png").exists()          # no stale figure of a missing input
-    assert not (path / "figures" / "trajectories_pass0002.png").exists()
-    assert sorted(p.stem for p in (path / "figures").iterdir()) == sorted(
-        ["ycm", "velocity_field", "mean_speed", "layer"])
+    # no stale figure of a missing input; a figure left out of `only` is left alone
+    assert sorted(p.stem for p in (path / "figures").iterdir()) == ["mean_speed", "ycm"]
     assert any(line.startswith("skipped bump: no flow/bump.npz") for line in report.lines())
     # an input of the wrong layout: skipped with a reason, the other figures still drawn
     np.savez(path / "flow" / F.LAYER_NPZ, passes=np.arange(3), z=np.arange(4.0), thickness=np.zeros((2, 2)))
