@@ -9,7 +9,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from bladeseg.config.sections import GRAVITY as G  # noqa: F401  (re-exported for the cases)
+from bladeseg.config.sections import GRAVITY
+
+G = GRAVITY
+"""Gravity of the cases [m/s^2], the study's."""
 
 
 @dataclass

@@ -61,6 +61,14 @@ def test_check_can_fail():
     assert not V.Check("x", "q", 1.0, float("nan"), 1.0).passed
 
 
+def test_table_shows_each_verdict_and_note():
+    from bladeseg.cli.validate import format_table
+    table = format_table([V.Check("a", "q", 1.0, 1.001, 0.01, note="phase 0.6"),
+                          V.Check("b", "q", 1.0, 1.5, 0.01)]).splitlines()
+    assert table[1].endswith("pass  (phase 0.6)") and table[2].endswith("FAIL")
+    assert table[-1] == "1/2 checks passed"
+
+
 F32_CASES = ["impact-unequal", "impact-wall", "impact-damped", "slide-to-roll", "tangential-spring",
              "spin-transfer", "angular-momentum", "momentum", "blade-kinematics", "periodic-history"]
 
