@@ -109,10 +109,12 @@ def energy_convergence(ratios=(25, 50, 100, 200), duration=0.003, samples=10, mi
         e.close()
     order = {s: float(np.polyfit(np.log(1 / np.array(ratios, float)), np.log(errors[s]), 1)[0]) for s in errors}
     name = "energy, elastic frictionless gas"
+    listing = {s: "errors " + ", ".join(f"{x:.1e}" for x in errors[s]) + " at t_c/dt = "
+               + ", ".join(str(r) for r in ratios) for s in errors}
     checks = [Check(name, "order of the energy error in dt (synchronised velocities)", min_order, order[True],
-                    0.0, at_least=True),
+                    0.0, at_least=True, note=listing[True]),
               Check(name, f"energy error at t_c/dt = {ratios[1]}", 0.0, errors[True][1], 1e-3, absolute=True),
               Check(name, "first-order reference: order at stored velocities (< threshold)", 0.0,
-                    order[False], min_order, absolute=True)]
+                    order[False], min_order, absolute=True, note=listing[False])]
     return checks, dict(ratios=list(ratios), errors=[float(x) for x in errors[True]], order=order[True],
                         errors_unsynchronised=[float(x) for x in errors[False]], order_unsynchronised=order[False])
