@@ -72,6 +72,7 @@ def column(n_side=4, layers=10, d=4e-3, ratio=1.0, seed=0, gap=1.05):
                           np.concatenate([kind, np.full(len(wall), K.WALL)])), Box(L, ly, L)
 
 
+@pytest.mark.physics
 def test_large_time_step_tc_over_10():
     p, box = column()
     model = ContactModel(contact_time=2e-3)
@@ -94,6 +95,7 @@ def test_size_ratio_five():
     e.close()
 
 
+@pytest.mark.physics
 def test_deep_bed_overburden():
     # 16.3 d_L = 130 mm of 4 mm spheres over a small footprint
     layers = int(np.ceil(16.3 * 8e-3 / (1.05 * 4e-3)))
@@ -127,7 +129,8 @@ def test_fast_blade_one_metre_per_second():
     e.close()
 
 
-def test_fast_periodic_crossing():
+@pytest.mark.physics
+def test_fast_periodic_crossing(tolerance):
     rng = np.random.default_rng(3)
     n = 60
     L = 0.03
@@ -148,9 +151,16 @@ def test_fast_periodic_crossing():
     p0 = m * e.velocities().sum(0)
     ke0 = e.kinetic_energy()
     ke, ov = run_checked(e, 2000)
-    assert ke <= ke0 * (1 + 1e-9)  # dissipative collisions never add energy
+    # dissipative collisions never add energy (beyond the round-off of the
+    # velocities: relative 1e-16 per step in f64, 6e-8 in f32, over 2000 steps)
+    assert ke <= ke0 * (1 + tolerance(1e-9, 1e-4))
     assert ov < 0.2 * 4e-3
-    assert np.allclose(m * e.velocities().sum(0), p0, atol=1e-12 * m * np.abs(vel).sum())
+    # pair forces act on both partners with opposite signs, exactly: momentum
+    # changes only by the round-off of each velocity update, a random walk of
+    # at most eps sqrt(steps) relative (5e-15 in f64, 2.7e-6 in f32 for 2000
+    # steps; measured 1e-17 and 1e-8)
+    drift = np.abs(m * e.velocities().sum(0) - p0).max() / (m * np.abs(vel).sum())
+    assert drift < tolerance(1e-12, 3e-6), drift
     e.close()
 
 
