@@ -25,8 +25,11 @@ def test_presets_lists_all_fourteen(capsys):
     listed = [name for name in listed if name in S.PRESETS]
     assert listed == S.list_presets() and len(listed) == 14
     assert "particle-steps/s" in out
-    tiny = next(line for line in out.splitlines() if line.startswith("tiny "))
-    assert " 603 " in tiny and " 1000 " in tiny  # total particles, steps per pass
+    tiny = next(line for line in out.splitlines() if line.startswith("tiny ")).split()
+    scene = S.preset("tiny")
+    # total particles and steps per pass: the scene's own counts, and round(L_z / (v_b dt))
+    assert int(tiny[5]) == S.estimate_counts(scene).total
+    assert int(tiny[6]) == round(scene.L_z / (scene.blade.speed * scene.dt))
 
 
 def test_console_script_module_runs():
@@ -83,6 +86,16 @@ class _Check:
                 "passed": self.passed}
 
 
+def test_validate_runs_a_real_case(capsys):
+    from bladeseg import runtime
+    rt = runtime.current()
+    assert cli.main(["validate", "--json", "--case", "blade-kinematics", "--precision", rt.precision]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data and all(d["case"] == "blade kinematics" and d["passed"] for d in data)
+    # the blade is placed from the step count (anchor + v t, f64): no drift at all
+    assert data[0]["measured"] == 0.0
+
+
 def test_validate_reports_and_sets_the_exit_code(monkeypatch, capsys):
     from bladeseg.studies import validate
     seen = []
@@ -105,6 +118,7 @@ def test_validate_reports_and_sets_the_exit_code(monkeypatch, capsys):
 
 
 def test_bench_forwards_its_arguments(monkeypatch):
+    # only the parser's forwarding: the real command runs in tests/studies/bench_test.py
     from bladeseg.studies import bench
     seen = []
     monkeypatch.setattr(bench, "bench_engine", lambda *a, **k: seen.append(a) or 0)
