@@ -48,15 +48,34 @@ def test_cost_per_pass_falls_with_tc_over_dt(result):
         assert r["wall_per_pass"] > 0
 
 
+def clamped_restitution(eps):
+    """Restitution of the clamped linear spring-dashpot (t_c = 1): with
+    zeta = e^(-g t) sin(w t) / w (w = pi, g = -ln eps, w0^2 = w^2 + g^2) the
+    force w0^2 zeta + 2 g zeta' reaches zero at tan(w t) = -2 g w / (w^2 - g^2),
+    before the overlap does; the spheres leave with the velocity they have then."""
+    g, w = -math.log(eps), math.pi
+    t = (math.pi - math.atan(2 * g * w / (w * w - g * g))) / w
+    return -math.exp(-g * t) * (math.cos(w * t) - g / w * math.sin(w * t))
+
+
 def test_analytic_errors_grow_as_tc_over_dt_falls(result):
     ref = _rows(result, role="reference")[0]
     v20, v10 = _rows(result, "tc_over_dt")
     for q in ("impact_restitution_error", "impact_duration_error", "wall_impact_restitution_error"):
         assert ref[q] < v20[q] < v10[q], q
+    # the errors are first order in dt: 4x the reference's step, at least half of 4x the error
     assert v10["impact_restitution_error"] > 2 * ref["impact_restitution_error"]
-    # the clamp ends contacts early: a larger restitution error than the reference at the same dt
+    # the clamp ends contacts early, at the analytic restitution of the clamped
+    # law (eps = 0.8: 0.8081, +1.0 %), to within the discretisation error the
+    # unclamped reference shows at the same dt (twice it, for the clamped end)
     clamp = _rows(result, "normal_clamp")[0]
-    assert clamp["impact_restitution_error"] > 2 * ref["impact_restitution_error"]
+    from bladeseg import config as S
+    eps = S.preset("tiny").with_overrides(study.QUICK_BASE_OVERRIDES).contact.restitution
+    analytic = clamped_restitution(eps) / eps - 1
+    print(f"clamped restitution error {clamp['impact_restitution_error']:.4f}, analytic {analytic:.4f}, "
+          f"reference's {ref['impact_restitution_error']:.4f}")
+    assert clamp["impact_restitution_error"] == pytest.approx(analytic,
+                                                              abs=2 * ref["impact_restitution_error"])
 
 
 def test_reference_seeds_give_a_noise_floor(result):
