@@ -69,8 +69,11 @@ def test_table_shows_each_verdict_and_note():
     assert table[-1] == "1/2 checks passed"
 
 
-F32_CASES = ["impact-unequal", "impact-wall", "impact-damped", "slide-to-roll", "tangential-spring",
-             "spin-transfer", "angular-momentum", "momentum", "blade-kinematics", "periodic-history"]
+F32_CASES = ["spin-transfer", "angular-momentum", "momentum", "energy-order", "blade-kinematics", "periodic-history"]
+"""Cases whose checks are error measures with analytic value 0 (round-off, conservation
+defects, relative errors) or bounds (the energy order): validate_precision_test
+compares f32 with f64 only for checks against non-zero analytic values, so these
+must pass their own checks in f32."""
 
 
 @pytest.mark.slow
@@ -83,7 +86,7 @@ def test_single_precision_passes_the_same_checks():
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     checks = json.loads(out.stdout[out.stdout.index("["):])
-    assert {c["case"] for c in checks} >= {"head-on, eps 0.3, phase 0.37", "angular momentum, oblique sliding "
-                                           "impact of spinning spheres"}
+    assert {c["case"] for c in checks} >= {"spin transfer, spinner is the partner",
+                                           "angular momentum, oblique sliding impact of spinning spheres"}
     failed = [c for c in checks if not c["passed"]]
     assert not failed, failed
