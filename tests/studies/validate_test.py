@@ -45,14 +45,18 @@ def test_impact_errors_are_first_order_in_dt():
 
 def test_damped_impact_tolerance_rejects_a_dropped_gamma_term():
     """Without gamma_n^2 in k_n the eps = 0.3 contact would last
-    1 / sqrt(1 - (ln eps / pi)^2) = 1.083 t_c and restitute eps^1.083 = 0.2715:
-    both outside the tolerances of impact-damped at t_c/50, even after the
-    correct code's own first-order errors (-1.1 % duration, +0.7 % restitution)."""
-    from bladeseg.studies.validate_impacts import duration_tolerance, restitution_tolerance
-    eps = 0.3
+    1 / sqrt(1 - (ln eps / pi)^2) = 1.083 t_c. Shortened by the dashpot's
+    first-order error (|ln eps| / 2 dt/t_c = 1.2 %, validate_impacts), which
+    the phase does not change, it stays outside the duration tolerance of
+    impact-damped and impact-phases at t_c/50. (The mutant's restitution,
+    eps^1.083 = 0.27, is 9.5 % low; a phase at the far end of the +-4.8 %
+    detection error could bring it inside its tolerance, so the duration is
+    the check that rejects it at every phase.)"""
+    from bladeseg.studies.validate_impacts import duration_tolerance
+    eps, dt_tc = 0.3, 1 / 50
     stretch = 1 / math.sqrt(1 - (math.log(eps) / math.pi) ** 2)
-    assert abs(stretch * (1 - 0.011) - 1) > duration_tolerance(eps, 1 / 50)
-    assert abs(eps ** stretch * (1 + 0.007) / eps - 1) > restitution_tolerance(eps, 1 / 50)
+    mutant = stretch * (1 - abs(math.log(eps)) / 2 * dt_tc)
+    assert mutant - 1 > 2 * duration_tolerance(eps, dt_tc)
 
 
 def test_check_can_fail():
