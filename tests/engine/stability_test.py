@@ -4,7 +4,11 @@ Scenes are small and contacts softened wherever stiffness is not the point.
 Bounds: the kinetic energy may never exceed what the particles could gain
 from their initial kinetic energy, gravity over the box height and the blade's
 push (a generous multiple), and overlaps stay a small fraction of the
-smallest diameter.
+smallest diameter. Piles must also lose their energy: without dissipation the
+potential energy released by the fall would stay split between kinetic and
+elastic energy, the kinetic part of the order of half its peak, so a final
+kinetic energy below 5 % of the peak (DISSIPATED) shows that the dampers
+work (measured 3e-4 and 7e-3 of the peak).
 """
 import json
 import os
@@ -23,6 +27,9 @@ from bladeseg.effects import Effects
 from bladeseg.engine import Engine
 from bladeseg.particles import ParticleArrays
 from bladeseg.space import Box
+
+
+DISSIPATED = 0.05
 
 
 def run_checked(e: Engine, steps: int, chunks: int = 20):
@@ -80,7 +87,13 @@ def test_large_time_step_tc_over_10():
     ke, ov = run_checked(e, 3000)
     assert ke < potential_scale(p, e)
     assert ov < impact_overlap_bound(e, 2e-3)
-    assert e.kinetic_energy() < 0.05 * ke  # the pile comes to rest: damping works at t_c/10
+    assert e.kinetic_energy() < DISSIPATED * ke  # damping works at t_c/10
+    # and the pile is at rest: less kinetic energy per sphere than lifting one
+    # by the overlap its own weight makes on a small-small contact (m g delta_1,
+    # k_n / m_eff = (pi/t_c)^2 + gamma_n^2, m_eff = m/2, epsilon = 0.8)
+    m = e.density * np.pi / 6 * 4e-3 ** 3
+    delta_1 = 9.8 / (((np.pi / 2e-3) ** 2 + (np.log(0.8) / 2e-3) ** 2) / 2)
+    assert e.kinetic_energy() / (~p.is_kinematic).sum() < m * 9.8 * delta_1
     e.close()
 
 
@@ -90,7 +103,7 @@ def test_size_ratio_five():
     ke, ov = run_checked(e, 8000)
     assert ke < potential_scale(p, e)
     assert ov < impact_overlap_bound(e, 2e-3)
-    assert e.kinetic_energy() < 0.05 * ke
+    assert e.kinetic_energy() < DISSIPATED * ke
     assert e.stats.capacity_growths == 0 or e.rows.capacity > 16
     e.close()
 
