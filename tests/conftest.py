@@ -5,7 +5,8 @@ given on the command line (default cpu, f64, 2 threads)::
     python3 -m pytest -q -m physics --precision f32       # the physics checks in f32
     python3 -m pytest -q -m "not slow"                    # skip the long cases
 
-Tests that need another precision than the session's run it in a subprocess.
+CI (``.ci/run``) runs the first command, then the second. Tests that need
+another precision than the session's run it in a subprocess.
 ``tests/support.py`` holds the helpers the modules share.
 """
 import sys
