@@ -36,8 +36,8 @@ from bladeseg.io.jsonsafe import clean_json, json_default
 from bladeseg.io.metrics import MetricsFile, read_metrics
 from bladeseg.io.snapshot import FORMATS, WRITERS, SnapshotInfo, snapshot_pass, snapshot_path
 from bladeseg.sim.measure import profile_series
-from bladeseg.sim.recorders import (DisplacementRecorder, MeanSpeedRecorder, SampleCache, TrajectoryRecorder,
-                                    VelocityFieldRecorder)
+from bladeseg.sim.recorders import MeanSpeedRecorder, SampleCache, VelocityFieldRecorder
+from bladeseg.sim.recorders_tracers import DisplacementRecorder, TrajectoryRecorder
 from bladeseg.sim.recorders_series import BumpRecorder, LayerRecorder
 from bladeseg.sim.triggers import (AtPasses, Any, EveryPasses, EverySimSeconds, EveryWallMinutes, FinalPass,
                                    Never)

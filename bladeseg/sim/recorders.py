@@ -1,5 +1,8 @@
 """Flow recorders: writers that measure the flow around the blade during a
-run (spec section 3) into ``flow/`` (formats: :mod:`bladeseg.io.flow`; the
+run (spec section 3) into ``flow/`` (the in-pass base, the velocity field and
+the mean speed here; trajectories and displacement in
+:mod:`~bladeseg.sim.recorders_tracers`; bump and layer in
+:mod:`~bladeseg.sim.recorders_series`) (formats: :mod:`bladeseg.io.flow`; the
 computations: :mod:`bladeseg.analysis.flow` and :mod:`bladeseg.analysis.surface`).
 
 ==================  ==============================================  ====================================
@@ -25,11 +28,10 @@ accumulated so far is in :meth:`state`, so a checkpoint taken mid-pass (every
 ``run.checkpoint_every_minutes``) resumes them bit for bit; they are attached
 before the checkpoint writer so a checkpoint at a sampling step already holds
 that sample. :meth:`rollback` rewrites their files as they were at the
-checkpoint. Recorders of records: :mod:`bladeseg.sim.recorders_series`.
+checkpoint.
 """
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Optional, Sequence
 
 import numpy as np
@@ -40,8 +42,8 @@ from bladeseg.sim.measure import blade_z_of
 from bladeseg.sim.triggers import Trigger
 from bladeseg.sim.writer import Writer
 
-__all__ = ["PassSampling", "SampleCache", "flow_scalars", "VelocityFieldRecorder", "MeanSpeedRecorder",
-           "TrajectoryRecorder", "DisplacementRecorder", "MEAN_SPEED_WINDOW_DEPTHS"]
+__all__ = ["PassSampling", "SampleCache", "PassRecorder", "CsvRows", "flow_scalars", "interval_steps",
+           "VelocityFieldRecorder", "MeanSpeedRecorder", "MEAN_SPEED_WINDOW_DEPTHS"]
 
 MEAN_SPEED_WINDOW_DEPTHS = 3.1
 """Streamwise window of the mean speed, in units of h, centred on the blade (spec section 3)."""
@@ -123,7 +125,7 @@ class SampleCache:
         return self.particles
 
 
-class _PassRecorder(Writer):
+class PassRecorder(Writer):
     """A recorder sampling within chosen passes: :meth:`begin` at the pass
     start, :meth:`sample` at each sampling step (and at the start and end),
     :meth:`end` at the pass end."""
@@ -170,7 +172,7 @@ class _PassRecorder(Writer):
         raise NotImplementedError
 
 
-class VelocityFieldRecorder(_PassRecorder):
+class VelocityFieldRecorder(PassRecorder):
     """Blade-frame mean velocity field (:class:`bladeseg.analysis.BladeFrameVelocityField`):
     cells ``d_S x d_S`` in (z relative to the blade, height above the wall
     top up to ``2 h``), 0.1 s windows from each pass start (samples from the
@@ -230,7 +232,7 @@ class VelocityFieldRecorder(_PassRecorder):
         return []
 
 
-class _CsvRows:
+class CsvRows:
     """Per-pass rows of one flow CSV, reloaded up to the checkpoint on rollback."""
 
     def __init__(self, name, columns):
@@ -252,7 +254,7 @@ class _CsvRows:
         return [f"dropped {dropped} rows of flow/{self.name} after pass {passes_done}"] if dropped else []
 
 
-class MeanSpeedRecorder(_PassRecorder):
+class MeanSpeedRecorder(PassRecorder):
     """Mean ``|v| / v_b`` of the bed particles within ``3.1 h`` of the blade
     (centred), all depths, averaged over the samples of each pass
     (:class:`bladeseg.analysis.MeanSpeedAccumulator`); one row of
@@ -263,7 +265,7 @@ class MeanSpeedRecorder(_PassRecorder):
         interval = scene.record.sample_interval if sample_interval is None else sample_interval
         super().__init__(scene, passes, interval_steps(interval, scene.dt), cache)
         self.acc = A.MeanSpeedAccumulator(scene.L_z, scene.h, scene.blade.speed, MEAN_SPEED_WINDOW_DEPTHS)
-        self.table = _CsvRows(F.MEAN_SPEED, F.MEAN_SPEED_COLUMNS)
+        self.table = CsvRows(F.MEAN_SPEED, F.MEAN_SPEED_COLUMNS)
 
     def begin(self, run, n, p, blade_z):
         self.acc.reset()
@@ -286,129 +288,4 @@ class MeanSpeedRecorder(_PassRecorder):
             self.current = state["current"]
 
     def rollback(self, run_dir, checkpoint):
-        return self.table.rollback(run_dir, checkpoint.passes_done)
-
-
-def _tracer_window(scene):
-    lo, hi = scene.record.trajectory_window
-    return lo * scene.h, hi * scene.h
-
-
-class TrajectoryRecorder(_PassRecorder):
-    """Tracers of each species starting in ``record.trajectory_bands`` (``y0/h``)
-    and ``record.trajectory_window`` ahead of the blade (units of h), selected
-    at the pass start and sampled every ``record.trajectory_interval`` through
-    the pass; z unwrapped across the periodic boundary
-    (:func:`bladeseg.analysis.unwrap_periodic`). One
-    ``flow/trajectories_passNNNN.npz`` per chosen pass."""
-    name = "trajectories"
-
-    def __init__(self, scene, passes, interval=None, cache=None):
-        interval = scene.record.trajectory_interval if interval is None else interval
-        super().__init__(scene, passes, interval_steps(interval, scene.dt), cache)
-        self.bands = np.array(scene.record.trajectory_bands, dtype=np.float64).reshape(-1, 2)
-        self._clear()
-
-    def _clear(self):
-        self.particle = self.species = self.band = np.zeros(0, dtype=np.int64)
-        self.t, self.z, self.y = [], [], []
-        self.t0 = None
-
-    def begin(self, run, n, p, blade_z):
-        sc = self.scene
-        self.particle, self.species, self.band = A.band_tracers(
-            p.position, p.kind, sc.wall_top, sc.h, self.bands, _tracer_window(sc), blade_z, sc.L_z)
-        self.t, self.z, self.y = [], [], []
-        self.t0 = run.engine.time
-
-    def sample(self, run, moment, p, blade_z):
-        self.t.append(run.engine.time - self.t0)
-        self.z.append(p.position[self.particle, 2].tolist())
-        self.y.append(p.position[self.particle, 1].tolist())
-
-    def end(self, run, n):
-        n_tr = len(self.particle)
-        z = A.unwrap_periodic(np.array(self.z, dtype=np.float64).reshape(-1, n_tr), self.scene.L_z)
-        y = np.array(self.y, dtype=np.float64).reshape(-1, n_tr)
-        F.write_npz(run.out_dir, F.trajectory_name(n), {
-            "t": np.array(self.t, dtype=np.float64), "z": z, "y": y, "particle": self.particle,
-            "species": self.species, "band": self.band, "bands": self.bands,
-            "z0": z[0] if len(z) else np.zeros(0), "y0": y[0] if len(y) else np.zeros(0)},
-            flow_scalars(self.scene))
-        self._clear()
-
-    def state(self):
-        return {"current": self.current, "particle": self.particle.tolist(), "species": self.species.tolist(),
-                "band": self.band.tolist(), "t": self.t, "z": self.z, "y": self.y, "t0": self.t0}
-
-    def load_state(self, state):
-        if "particle" not in state:
-            return
-        self.current = state["current"]
-        for k in ("particle", "species", "band"):
-            setattr(self, k, np.array(state[k], dtype=np.int64))
-        self.t, self.z, self.y, self.t0 = list(state["t"]), list(state["z"]), list(state["y"]), state["t0"]
-
-    def rollback(self, run_dir, checkpoint):
-        d = F.flow_dir(run_dir)
-        dropped = 0
-        if d.is_dir():
-            for f in sorted(d.glob("trajectories_pass*.npz")):
-                n = F.trajectory_pass(f)
-                if n is not None and n > checkpoint.passes_done:
-                    f.unlink()
-                    dropped += 1
-        return [f"removed {dropped} trajectory files after pass {checkpoint.passes_done}"] if dropped else []
-
-
-class DisplacementRecorder(_PassRecorder):
-    """Net vertical displacement over each pass of the tracers that start it in
-    ``record.trajectory_bands`` and ``record.trajectory_window`` (as
-    :class:`TrajectoryRecorder` picks them): per species and band, the number
-    of tracers, the mean and standard deviation of ``(y_end - y0) / h_b``;
-    rows of ``flow/displacement.csv``. Samples only at pass starts and ends."""
-    name = "displacement"
-
-    def __init__(self, scene, passes=None, cache=None):
-        super().__init__(scene, passes, None, cache)
-        self.bands = np.array(scene.record.trajectory_bands, dtype=np.float64).reshape(-1, 2)
-        self.table = _CsvRows(F.DISPLACEMENT, F.DISPLACEMENT_COLUMNS)
-        self.particle = self.species = self.band = np.zeros(0, dtype=np.int64)
-        self.y0 = np.zeros(0)
-        self.y_end = None
-
-    def begin(self, run, n, p, blade_z):
-        sc = self.scene
-        self.particle, self.species, self.band = A.band_tracers(
-            p.position, p.kind, sc.wall_top, sc.h, self.bands, _tracer_window(sc), blade_z, sc.L_z)
-        self.y0 = p.position[self.particle, 1].copy()
-
-    def sample(self, run, moment, p, blade_z):
-        self.y_end = p.position[self.particle, 1].copy()
-
-    def end(self, run, n):
-        dy = (self.y_end - self.y0) / self.scene.h_b
-        rows = []
-        for b, (lo, hi) in enumerate(self.bands):
-            for code in (0, 1):
-                sel = (self.band == b) & (self.species == code)
-                k = int(sel.sum())
-                rows.append({"pass": n, "species": code, "band": b, "band_lo": float(lo), "band_hi": float(hi),
-                             "n_tracers": k, "mean_dy_over_hb": float(dy[sel].mean()) if k else float("nan"),
-                             "std_dy_over_hb": float(dy[sel].std()) if k else float("nan")})
-        self.table.add(run.out_dir, rows)
-
-    def state(self):
-        return {"current": self.current, "particle": self.particle.tolist(), "species": self.species.tolist(),
-                "band": self.band.tolist(), "y0": self.y0.tolist()}
-
-    def load_state(self, state):
-        if "particle" not in state:
-            return
-        self.current = state["current"]
-        for k in ("particle", "species", "band"):
-            setattr(self, k, np.array(state[k], dtype=np.int64))
-        self.y0 = np.array(state["y0"], dtype=np.float64)
-
-    def rollback(self, run_dir: Path, checkpoint):
         return self.table.rollback(run_dir, checkpoint.passes_done)

@@ -11,8 +11,10 @@ counted). Each run's time is the wall time from the start of :meth:`Run.run`
 to its last pass end, every writer fired on the way included, per pass
 (:class:`PassClock`; the end-of-run outputs, e.g. figures, are not a pass's
 cost); frames, snapshots and checkpoints are off in both, so only the
-recorders differ. Prints the per-run times, the medians and the median of
-the paired ratios (with / without), and the same as JSON on the last line.
+recorders differ. Wall and CPU time (the process's, all threads: less
+disturbed by other load on the machine) are both reported. Prints the
+per-run times, the medians and the median of the paired ratios (with /
+without), and the same as JSON on the last line.
 """
 from __future__ import annotations
 
@@ -53,22 +55,24 @@ class PassClock(Writer):
 
     def __init__(self):
         super().__init__(Any(AtStart(), EveryPasses(1, skip_zero=True)))
-        self.times = []
+        self.wall, self.cpu = [], []
 
     def write(self, run, moment, record):
-        self.times.append(time.perf_counter())
+        self.wall.append(time.perf_counter())
+        self.cpu.append(time.process_time())
 
 
-def time_run(scene_name: str, overrides: list, passes: int, where: Path) -> float:
-    """Wall seconds per pass of one run of ``passes`` passes (stepping and every
-    writer that fires during the passes)."""
+def time_run(scene_name: str, overrides: list, passes: int, where: Path) -> tuple:
+    """``(wall, cpu)`` seconds per pass of one run of ``passes`` passes (stepping
+    and every writer that fires during the passes); cpu is the process's CPU
+    time, all threads, less disturbed than wall time by other load."""
     from bladeseg.sim.run import Run
     run = Run.create(scene_name, where, passes, overrides=overrides, console=False, progress=False, frames=False,
                      overwrite=True)
     try:
         clock = run.add_writer(PassClock())
         run.run()
-        return (clock.times[-1] - clock.times[0]) / passes
+        return (clock.wall[-1] - clock.wall[0]) / passes, (clock.cpu[-1] - clock.cpu[0]) / passes
     finally:
         run.close()
 
@@ -81,16 +85,18 @@ def measure(pairs: int, passes: int, with_: str, scene_name: str = "demo", log=p
         for i in range(pairs):
             order = ("off", with_) if i % 2 == 0 else (with_, "off")
             for which in order:
-                seconds = time_run(scene_name, variant_overrides(which, passes), passes, tmp / f"{which}{i}")
-                runs[which].append(seconds)
-                log(f"pair {i + 1}: {which:4s} {seconds:.3f} s/pass")
-    ratios = [a / b for a, b in zip(runs[with_], runs["off"])]
-    result = {"scene": scene_name, "passes_per_run": passes, "pairs": pairs, "with": with_,
-              "off_s_per_pass": runs["off"], "with_s_per_pass": runs[with_],
-              "median_off": statistics.median(runs["off"]), "median_with": statistics.median(runs[with_]),
-              "median_ratio": statistics.median(ratios), "ratios": ratios}
-    log(f"median {result['median_off']:.3f} s/pass without, {result['median_with']:.3f} s/pass with "
-        f"({with_}); median paired ratio {result['median_ratio']:.4f}")
+                wall, cpu = time_run(scene_name, variant_overrides(which, passes), passes, tmp / f"{which}{i}")
+                runs[which].append((wall, cpu))
+                log(f"pair {i + 1}: {which:4s} {wall:.3f} s/pass wall, {cpu:.3f} s/pass cpu")
+    result = {"scene": scene_name, "passes_per_run": passes, "pairs": pairs, "with": with_}
+    for k, clock in ((0, "wall"), (1, "cpu")):
+        off, on = [r[k] for r in runs["off"]], [r[k] for r in runs[with_]]
+        ratios = [a / b for a, b in zip(on, off)]
+        result[clock] = {"off_s_per_pass": off, "with_s_per_pass": on, "median_off": statistics.median(off),
+                         "median_with": statistics.median(on), "ratios": ratios,
+                         "median_ratio": statistics.median(ratios)}
+        log(f"{clock}: median {result[clock]['median_off']:.3f} s/pass without, {result[clock]['median_with']:.3f} "
+            f"with ({with_}); median paired ratio {result[clock]['median_ratio']:.4f}")
     return result
 
 
