@@ -11,8 +11,11 @@ counted). Each run's time is the wall time from the start of :meth:`Run.run`
 to its last pass end, every writer fired on the way included, per pass
 (:class:`PassClock`; the end-of-run outputs, e.g. figures, are not a pass's
 cost); frames, snapshots and checkpoints are off in both, so only the
-recorders differ. Wall and CPU time (the process's, all threads: less
-disturbed by other load on the machine) are both reported. Prints the
+recorders differ. Wall and CPU time (the process's, all threads) are both
+reported, and the wall time spent inside the recorders' ``write`` (their
+engine copies included) as a share of the pass: the one number that other
+load on a shared machine hardly disturbs (it misses only the cost of the
+loop stopping at the sampling steps). Prints the
 per-run times, the medians and the median of the paired ratios (with /
 without), and the same as JSON on the last line.
 """
@@ -31,6 +34,7 @@ from bladeseg.sim.writer import Writer
 
 OFF = ["record.bump=false", "record.mean_speed=false", "record.displacement=false",
        "record.velocity_field_passes=[]", "record.trajectory_passes=[]", "record.layer_passes=[]"]
+RECORDER_NAMES = ("bump", "layer", "mean_speed", "displacement", "velocity_field", "trajectories")
 COMMON = ["run.frames_every=none", "run.snapshot_every_passes=0", "run.checkpoint_every_passes=0",
           "run.checkpoint_every_minutes=0"]
 
@@ -71,10 +75,26 @@ def time_run(scene_name: str, overrides: list, passes: int, where: Path) -> tupl
                      overwrite=True)
     try:
         clock = run.add_writer(PassClock())
+        spent = time_recorders(run)
         run.run()
-        return (clock.wall[-1] - clock.wall[0]) / passes, (clock.cpu[-1] - clock.cpu[0]) / passes
+        return ((clock.wall[-1] - clock.wall[0]) / passes, (clock.cpu[-1] - clock.cpu[0]) / passes,
+                spent[0] / passes)
     finally:
         run.close()
+
+
+def time_recorders(run) -> list:
+    """Wraps the flow recorders' ``write`` to sum their wall time (the engine
+    copies they make included) into the returned one-element list."""
+    spent = [0.0]
+    for w in run.writers:
+        if w.name in RECORDER_NAMES:
+            def timed(r, moment, record, write=w.write):
+                t0 = time.perf_counter()
+                write(r, moment, record)
+                spent[0] += time.perf_counter() - t0
+            w.write = timed
+    return spent
 
 
 def measure(pairs: int, passes: int, with_: str, scene_name: str = "demo", log=print) -> dict:
@@ -85,9 +105,10 @@ def measure(pairs: int, passes: int, with_: str, scene_name: str = "demo", log=p
         for i in range(pairs):
             order = ("off", with_) if i % 2 == 0 else (with_, "off")
             for which in order:
-                wall, cpu = time_run(scene_name, variant_overrides(which, passes), passes, tmp / f"{which}{i}")
-                runs[which].append((wall, cpu))
-                log(f"pair {i + 1}: {which:4s} {wall:.3f} s/pass wall, {cpu:.3f} s/pass cpu")
+                wall, cpu, own = time_run(scene_name, variant_overrides(which, passes), passes, tmp / f"{which}{i}")
+                runs[which].append((wall, cpu, own))
+                log(f"pair {i + 1}: {which:4s} {wall:.3f} s/pass wall, {cpu:.3f} s/pass cpu, "
+                    f"recorders' own {own:.4f} s/pass")
     result = {"scene": scene_name, "passes_per_run": passes, "pairs": pairs, "with": with_}
     for k, clock in ((0, "wall"), (1, "cpu")):
         off, on = [r[k] for r in runs["off"]], [r[k] for r in runs[with_]]
@@ -97,6 +118,9 @@ def measure(pairs: int, passes: int, with_: str, scene_name: str = "demo", log=p
                          "median_ratio": statistics.median(ratios)}
         log(f"{clock}: median {result[clock]['median_off']:.3f} s/pass without, {result[clock]['median_with']:.3f} "
             f"with ({with_}); median paired ratio {result[clock]['median_ratio']:.4f}")
+    own = [r[2] / r[0] for r in runs[with_]]
+    result["recorders_own_share"] = {"values": own, "median": statistics.median(own)}
+    log(f"the recorders' own work: median {statistics.median(own) * 100:.2f} % of the pass wall time")
     return result
 
 
