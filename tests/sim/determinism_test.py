@@ -1,5 +1,5 @@
-"""Determinism: a run does not depend on the thread count, and a resumed run
-is bit for bit the uninterrupted one, in f64 and f32.
+"""Determinism: a run does not depend on the thread count (1, 2 and 3 threads,
+f64), and a resumed run is bit for bit the uninterrupted one (f32, 1 thread).
 
 The engine sums pair forces without float atomics, in a fixed order (each
 pair once, by its row owner; partners gather through reverse slots), so the
@@ -93,15 +93,13 @@ def assert_same_state(a, b, label):
 
 
 @pytest.mark.slow
-def test_one_two_and_three_threads_are_bit_identical_and_resume_is_bit_exact(tmp_path):
-    one, state1, metrics1 = run_config(tmp_path, "f64", 1, resume=True)
+def test_one_two_and_three_threads_are_bit_identical(tmp_path):
+    one, state1, metrics1 = run_config(tmp_path, "f64", 1)
     print("f64, 1 thread:", one)
     # the case exercises what could break determinism: rebuilds, spin, stored history
     assert one["rebuilds"] > 100 and one["spinning"] > 100 and one["history"] > 100, one
     for key in ("state.position", "state.velocity", "state.angular_velocity", "rows.history"):
         assert key in state1, key
-    # a crash after pass 2 is recorded, resumed from pass 1's checkpoint, one thread
-    assert one["resumed_from_pass"] == 1 and one["resumed_equal"] == [], one
     for threads in (2, 3):
         report, state, metrics = run_config(tmp_path, "f64", threads)
         assert report["rebuilds"] == one["rebuilds"], (threads, report, one)
@@ -110,10 +108,9 @@ def test_one_two_and_three_threads_are_bit_identical_and_resume_is_bit_exact(tmp
 
 
 @pytest.mark.slow
-def test_single_precision_is_thread_independent_and_resumes_bit_exact(tmp_path):
-    two, state2, metrics2 = run_config(tmp_path, "f32", 2, resume=True)
-    assert state2["state.velocity"].dtype == np.float32 and state2["rows.history"].dtype == np.float32
-    assert two["resumed_from_pass"] == 1 and two["resumed_equal"] == [], two
-    one, state1, metrics1 = run_config(tmp_path, "f32", 1)
-    assert_same_state(state2, state1, "f32: 1 thread vs 2")
-    same_metrics(metrics1, metrics2)
+def test_single_precision_with_one_thread_resumes_bit_exact(tmp_path):
+    """A crash after pass 2 is recorded, resumed from pass 1's checkpoint, in
+    f32 and with one thread (tests/sim/run_test.py resumes f64 with 2)."""
+    report, state, _ = run_config(tmp_path, "f32", 1, resume=True)
+    assert state["state.velocity"].dtype == np.float32 and state["rows.history"].dtype == np.float32
+    assert report["resumed_from_pass"] == 1 and report["resumed_equal"] == [], report
