@@ -3,18 +3,22 @@ from __future__ import annotations
 
 __all__ = ["register", "run", "MEASURED_RATES", "estimated_rate", "duration"]
 
-MEASURED_RATES = ((3881, 3.4e6), (14790, 1.05e7))
-"""Throughput [particle-steps/s] measured on 2 CPU cores in f64: the ``demo``
-preset (3881 particles, 30 passes) and one full pass of ``h5.7-r2.5`` (14 790
-particles). ``bladeseg presets`` interpolates in the particle count between
-them and holds the larger value beyond (small systems pay more fixed cost per
-step; larger ones were not measured)."""
+MEASURED_RATES = ((3881, 3.4e6), (14790, 1.05e7), (46047, 5.6e6))
+"""Throughput [particle-steps/s] on 2 CPU cores in f64: the ``demo`` preset
+(3881 particles, 30 passes) and one full pass of ``h5.7-r2.5`` (14 790
+particles), measured; for the ``h11`` beds (46 047 particles) that pass's
+rate times 0.53, the ratio of ``bladeseg bench engine`` throughputs of the
+h = 11 d_L bed and the shallow one timed alternately (docs/performance.md).
+``bladeseg presets`` interpolates in the particle count between them and
+holds the last value beyond (the ``h16.3`` beds were not measured)."""
 
 
 def estimated_rate(n_particles: int) -> float:
-    (n0, r0), (n1, r1) = MEASURED_RATES
-    w = min(1.0, max(0.0, (n_particles - n0) / (n1 - n0)))
-    return r0 + w * (r1 - r0)
+    for (n0, r0), (n1, r1) in zip(MEASURED_RATES, MEASURED_RATES[1:]):
+        if n_particles <= n1:
+            w = max(0.0, (n_particles - n0) / (n1 - n0))
+            return r0 + w * (r1 - r0)
+    return MEASURED_RATES[-1][1]
 
 
 def duration(seconds: float) -> str:
@@ -57,8 +61,8 @@ def run(args) -> int:
         if k == 0:
             print("  ".join("-" * w for w in widths))
     how = (f"{args.rate:.3g} particle-steps/s (--rate)" if args.rate else
-           "throughputs measured on 2 CPU cores in f64 (3.4e6 particle-steps/s for demo, 1.05e7 for "
-           "one pass of h5.7-r2.5; --rate to override)")
+           "throughputs on 2 CPU cores in f64 (3.4e6 particle-steps/s for demo, 1.05e7 for one pass "
+           "of h5.7-r2.5, 5.6e6 for the h11 beds from their benchmark ratio to it; --rate to override)")
     print(f"\nwall/pass estimated at {how}; a GPU runs large beds faster. Settling is extra (cached).")
     if args.describe:
         print()
