@@ -16,7 +16,7 @@ def register(subparsers):
 
 def run(args) -> int:
     from bladeseg.io.metrics import read_metrics
-    from bladeseg.sim.outputs import refit
+    from bladeseg.io.fitfile import refit
     from bladeseg.viz.ycm_plot import plot_ycm
     run_dir = Path(args.run_dir)
     if not (run_dir / "metrics.csv").exists():

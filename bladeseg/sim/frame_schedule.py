@@ -8,7 +8,7 @@ from bladeseg.errors import RunError
 from bladeseg.sim.outputs import FrameCallbackWriter
 from bladeseg.sim.triggers import EverySimSeconds, Never
 
-__all__ = ["enable_frames", "set_frames_every"]
+__all__ = ["RunFrames", "enable_frames", "set_frames_every"]
 
 SCHEDULED = ("frames", "frame_callbacks")
 """Writers on the frame schedule."""
@@ -49,3 +49,62 @@ def set_frames_every(run, seconds: Optional[float]):
         else:
             w.trigger = EverySimSeconds(seconds, run.scene.dt)
             w.trigger.start_at(run.engine.step_count)
+
+
+class RunFrames:
+    """What a :class:`bladeseg.sim.run.Run` offers about its frames: the frame
+    and movie writers, the frame schedule, the current frame."""
+
+    @property
+    def frame_writer(self):
+        return self.writer("frames")
+
+    @property
+    def movie_fps(self) -> int:
+        """Frames per second of ``movie.mp4`` (the movie writer's; 20 without frames)."""
+        movie = self.writer("movie")
+        return movie.fps if movie is not None else 20
+
+    @movie_fps.setter
+    def movie_fps(self, fps: int):
+        movie = self.writer("movie")
+        if movie is None:
+            raise RunError("this run writes no movie (no frames: set run.frames_every)")
+        movie.fps = fps
+
+    @property
+    def last_fit(self) -> Optional[dict]:
+        fit = self.writer("fit")
+        return fit.last if fit is not None else None
+
+    @property
+    def frame_steps(self) -> Optional[int]:
+        """Steps between frames (None: no frame schedule)."""
+        for name in ("frames", "frame_callbacks"):
+            w = self.writer(name)
+            if w is not None and isinstance(w.trigger, EverySimSeconds):
+                return w.trigger.every_steps
+        return None
+
+    def enable_frames(self, **options):
+        """Write frames into ``frames/`` every ``run.frames_every`` simulated
+        seconds: attaches a :class:`bladeseg.viz.FrameWriter` (``options``: its
+        width, height, mode, color_by, backend) and the movie writer. Done by
+        :meth:`create` and :meth:`resume` when the scene sets ``frames_every``."""
+        return enable_frames(self, **options)
+
+    def set_frames_every(self, seconds: Optional[float]):
+        """Fire the frame writers every ``seconds`` of simulated time from now
+        on (None: never), in steps of ``round(seconds / dt)``. Overrides
+        ``scene.run.frames_every`` for this process (not saved in scene.toml)."""
+        set_frames_every(self, seconds)
+
+    def current_frame(self, **options):
+        """The current state as a frame ((H, W, 3) uint8); see :func:`bladeseg.viz.current_frame`."""
+        from bladeseg.viz import current_frame
+        return current_frame(self, **options)
+
+    def show_frame(self, **options):
+        """Show the current frame inline (Jupyter); returns PNG bytes outside IPython."""
+        from bladeseg.viz import show
+        return show(self.current_frame(**options))

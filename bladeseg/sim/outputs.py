@@ -22,17 +22,10 @@ come before the checkpoint: :func:`flow_recorders`, :mod:`bladeseg.sim.recorders
 """
 from __future__ import annotations
 
-import json
 import math
-import warnings
 from pathlib import Path
 
-import numpy as np
-
-from bladeseg import analysis as A
-from bladeseg.errors import RunError
-from bladeseg.io.atomic import atomic_text
-from bladeseg.io.jsonsafe import clean_json, json_default
+from bladeseg.io.fitfile import fit_series, refit  # re-exported: one home in io.fitfile
 from bladeseg.io.metrics import MetricsFile, read_metrics
 from bladeseg.io.snapshot import FORMATS, WRITERS, SnapshotInfo, snapshot_pass, snapshot_path
 from bladeseg.sim.measure import profile_series
@@ -49,7 +42,6 @@ __all__ = ["MetricsWriter", "ProfilesWriter", "SnapshotWriter", "FitWriter", "Pa
            "refit", "SNAPSHOTS_DIR"]
 
 SNAPSHOTS_DIR = "snapshots"
-FIT_FILE = "fit.json"
 YCM_PLOT = "ycm.png"
 
 
@@ -129,36 +121,6 @@ class SnapshotWriter(Writer):
                     f.unlink()
                     dropped += 1
         return [f"removed {dropped} .{self.fmt} snapshots after pass {checkpoint.passes_done}"] if dropped else []
-
-
-def fit_series(N, Y) -> dict:
-    """The content of ``fit.json`` for the series ``Y_CM(N)``."""
-    N = np.asarray(N, dtype=np.float64)
-    Y = np.asarray(Y, dtype=np.float64)
-    out = {"model": "Y_CM(N) = (Y_max - Y_0)(1 - exp(-N/tau)) + Y_0, Y_0 held at the measured N = 0 value",
-           "N": N.tolist(), "Y_CM": [None if not math.isfinite(y) else y for y in Y.tolist()]}
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            fit = A.fit_exponential(N, Y)
-        out.update(fit.to_dict())
-        out["fitted"] = bool(math.isfinite(fit.tau))
-    except (ValueError, RuntimeError) as err:
-        out.update(fitted=False, exponential_ok=False, verdict=f"exponential model not fitted: {err}")
-    return out
-
-
-def refit(run_dir, write: bool = True) -> dict:
-    """Refit ``Y_CM(N)`` from ``metrics.csv``; writes ``fit.json`` (unless
-    ``write=False``) and returns its content."""
-    rows = read_metrics(run_dir)
-    if not rows:
-        raise RunError(f"{Path(run_dir) / 'metrics.csv'} holds no rows yet")
-    result = fit_series([r["pass"] for r in rows], [r["segregation_index"] for r in rows])
-    if write:
-        atomic_text(Path(run_dir) / FIT_FILE, json.dumps(clean_json(result), indent=2, allow_nan=False,
-                                                          default=json_default) + "\n")
-    return result
 
 
 class FitWriter(Writer):

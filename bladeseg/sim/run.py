@@ -56,9 +56,9 @@ from bladeseg.io.tables import RunTables
 from bladeseg.io.snapshot import read_dump
 from bladeseg.sim.measure import CONCENTRATION_BIN, DEPTH_TOLERANCE, measure_record
 from bladeseg.sim.outputs import SNAPSHOTS_DIR, refit
-from bladeseg.sim import frame_schedule
+from bladeseg.sim.frame_schedule import RunFrames
 from bladeseg.sim.start import create_run, default_out_dir, resume_run
-from bladeseg.sim.triggers import EverySimSeconds, Moment
+from bladeseg.sim.triggers import Moment
 from bladeseg.sim.writer import Writer
 
 __all__ = [
@@ -76,7 +76,7 @@ class StopRequested(Exception):
     """Ctrl-C seen between chunks: the loop unwinds and checkpoints."""
 
 
-class Run(RunTables):
+class Run(RunTables, RunFrames):
     """One scene's engine driven pass after pass, with its run directory.
 
     Make it with :meth:`create` or :meth:`resume`, then call :meth:`run`.
@@ -146,50 +146,6 @@ class Run(RunTables):
         """The attached writer called ``name``, or None."""
         return next((w for w in self.writers if w.name == name), None)
 
-    @property
-    def frame_writer(self):
-        return self.writer("frames")
-
-    @property
-    def movie_fps(self) -> int:
-        """Frames per second of ``movie.mp4`` (the movie writer's; 20 without frames)."""
-        movie = self.writer("movie")
-        return movie.fps if movie is not None else 20
-
-    @movie_fps.setter
-    def movie_fps(self, fps: int):
-        movie = self.writer("movie")
-        if movie is None:
-            raise RunError("this run writes no movie (no frames: set run.frames_every)")
-        movie.fps = fps
-
-    @property
-    def last_fit(self) -> Optional[dict]:
-        fit = self.writer("fit")
-        return fit.last if fit is not None else None
-
-    @property
-    def frame_steps(self) -> Optional[int]:
-        """Steps between frames (None: no frame schedule)."""
-        for name in ("frames", "frame_callbacks"):
-            w = self.writer(name)
-            if w is not None and isinstance(w.trigger, EverySimSeconds):
-                return w.trigger.every_steps
-        return None
-
-    def enable_frames(self, **options):
-        """Write frames into ``frames/`` every ``run.frames_every`` simulated
-        seconds: attaches a :class:`bladeseg.viz.FrameWriter` (``options``: its
-        width, height, mode, color_by, backend) and the movie writer. Done by
-        :meth:`create` and :meth:`resume` when the scene sets ``frames_every``."""
-        return frame_schedule.enable_frames(self, **options)
-
-    def set_frames_every(self, seconds: Optional[float]):
-        """Fire the frame writers every ``seconds`` of simulated time from now
-        on (None: never), in steps of ``round(seconds / dt)``. Overrides
-        ``scene.run.frames_every`` for this process (not saved in scene.toml)."""
-        frame_schedule.set_frames_every(self, seconds)
-
     # ------------------------------------------------------------------ helpers
     @staticmethod
     def pass_steps(scene: S.Scene) -> int:
@@ -210,16 +166,6 @@ class Run(RunTables):
     def profiles(self) -> dict:
         """The per-record profiles (layout of profiles.npz)."""
         return {k: np.array(v) for k, v in self.writer("profiles").series.arrays().items()}
-
-    def current_frame(self, **options):
-        """The current state as a frame ((H, W, 3) uint8); see :func:`bladeseg.viz.current_frame`."""
-        from bladeseg.viz import current_frame
-        return current_frame(self, **options)
-
-    def show_frame(self, **options):
-        """Show the current frame inline (Jupyter); returns PNG bytes outside IPython."""
-        from bladeseg.viz import show
-        return show(self.current_frame(**options))
 
     def close(self):
         """Free the engine's Taichi fields and the writers' resources."""

@@ -94,7 +94,7 @@ def ycm_series(run_dir) -> dict:
         except ValueError:
             fit = None
     if fit is None or len(fit.get("N") or []) != len(rows):  # stale or missing: refit
-        from bladeseg.sim.outputs import refit
+        from bladeseg.io.fitfile import refit
         fit = refit(info.path, write=False)
     return {"name": info.name, "N": N, "Y": Y, "Y_whole_bed": whole, "fit": fit}
 
