@@ -81,13 +81,17 @@ def total_energy(e: Engine, synchronised: bool = True) -> float:
     return kinetic + spring
 
 
-MIN_ENERGY_ORDER = 1.7
-"""Lowest accepted order of the energy error in dt. Read at synchronised
+ENERGY_ORDER = 2.0
+ENERGY_ORDER_TOLERANCE = 0.3
+MIN_ENERGY_ORDER = ENERGY_ORDER - ENERGY_ORDER_TOLERANCE
+"""The energy error's order in dt must be 2 +- 0.3. Read at synchronised
 velocities symplectic Euler is the leapfrog (Stoermer-Verlet) scheme, second
 order; the contacts' kinks in the force cost a little. A first-order reading
-(or scheme) has order near 1: the threshold sits 0.3 below 2 and 0.7 above 1.
-``energy_convergence`` measures the stored, unsynchronised velocities too, as
-the first-order reference that must fall below it."""
+(or scheme) has order near 1: the band's lower edge sits 0.3 below 2 and 0.7
+above 1. An order well above 2 would not be a better scheme but errors that
+cancel by accident (or a measure that misses the springs), so the band is
+two-sided. ``energy_convergence`` measures the stored, unsynchronised
+velocities too, as the first-order reference that must fall below it."""
 
 
 def energy_convergence(ratios=(25, 50, 100, 200), duration=0.003, samples=10, min_order=MIN_ENERGY_ORDER):
@@ -111,8 +115,8 @@ def energy_convergence(ratios=(25, 50, 100, 200), duration=0.003, samples=10, mi
     name = "energy, elastic frictionless gas"
     listing = {s: "errors " + ", ".join(f"{x:.1e}" for x in errors[s]) + " at t_c/dt = "
                + ", ".join(str(r) for r in ratios) for s in errors}
-    checks = [Check(name, "order of the energy error in dt (synchronised velocities)", min_order, order[True],
-                    0.0, at_least=True, note=listing[True]),
+    checks = [Check(name, "order of the energy error in dt (synchronised velocities)", ENERGY_ORDER, order[True],
+                    ENERGY_ORDER - min_order, absolute=True, note=listing[True]),
               Check(name, f"energy error at t_c/dt = {ratios[1]}", 0.0, errors[True][1], 1e-3, absolute=True),
               Check(name, "first-order reference: order at stored velocities (< threshold)", 0.0,
                     order[False], min_order, absolute=True, note=listing[False])]

@@ -83,7 +83,7 @@ must pass their own checks in f32."""
 @pytest.mark.slow
 def test_single_precision_passes_the_same_checks():
     """f32 mode (f64 positions, f32 velocities/forces/history) in its own process,
-    through the command line; every check of these cases passes (CI runs f64 only)."""
+    through the command line; every check of these cases passes (CI also runs the physics tests in f32 in-process)."""
     cmd = [sys.executable, "-m", "bladeseg", "validate", "--precision", "f32", "--json", "--threads", "1"]
     for c in F32_CASES:
         cmd += ["--case", c]

@@ -217,8 +217,5 @@ def test_quickstart_notebook_is_valid_and_has_no_outputs():
     assert code and all(c["outputs"] == [] and c["execution_count"] is None for c in code)
     source = "".join("".join(c["source"]) for c in code)
     assert "show_frame" in source or "current_frame" in source
-    try:
-        import nbformat
-    except ImportError:
-        return
+    import nbformat  # in the test extra: the schema check always runs
     nbformat.validate(nbformat.reads(path.read_text(), as_version=4))
