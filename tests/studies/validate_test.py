@@ -44,7 +44,9 @@ def test_impact_errors_are_first_order_in_dt():
 
 
 def test_damped_impact_tolerance_rejects_a_dropped_gamma_term():
-    """Without gamma_n^2 in k_n the eps = 0.3 contact would last
+    """A check of the tolerance itself, not of the engine (the engine-level
+    rejection of this mutant is in docs/measurements/*-physics-mutations.md):
+    without gamma_n^2 in k_n the eps = 0.3 contact would last
     1 / sqrt(1 - (ln eps / pi)^2) = 1.083 t_c. Shortened by the dashpot's
     first-order error (|ln eps| / 2 dt/t_c = 1.2 %, validate_impacts), which
     the phase does not change, it stays outside the duration tolerance of
