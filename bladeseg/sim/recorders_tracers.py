@@ -54,9 +54,9 @@ class TrajectoryRecorder(PassRecorder):
         self.y.append(p.position[self.particle, 1].tolist())
 
     def end(self, run, n):
-        n_tr = len(self.particle)
-        z = A.unwrap_periodic(np.array(self.z, dtype=np.float64).reshape(-1, n_tr), self.scene.L_z)
-        y = np.array(self.y, dtype=np.float64).reshape(-1, n_tr)
+        shape = (len(self.t), len(self.particle))  # explicit: no tracer at all gives (n_t, 0)
+        z = A.unwrap_periodic(np.array(self.z, dtype=np.float64).reshape(shape), self.scene.L_z)
+        y = np.array(self.y, dtype=np.float64).reshape(shape)
         F.write_npz(run.out_dir, F.trajectory_name(n), {
             "t": np.array(self.t, dtype=np.float64), "z": z, "y": y, "particle": self.particle,
             "species": self.species, "band": self.band, "bands": self.bands,
