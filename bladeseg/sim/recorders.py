@@ -23,7 +23,8 @@ writer (``name``)   output                                          fires
 Recorders that sample within a pass take their first sample at the pass
 start (the previous pass's record), then every ``k`` steps from the pass
 start (:class:`PassSampling`, a schedule computed from the step number, so
-it needs no saved state), and the last at the pass end. What they have
+it needs no saved state), and the last at the pass end (except the time
+averages, :attr:`PassRecorder.sample_at_end`). What they have
 accumulated so far is in :meth:`state`, so a checkpoint taken mid-pass (every
 ``run.checkpoint_every_minutes``) resumes them bit for bit; they are attached
 before the checkpoint writer so a checkpoint at a sampling step already holds
@@ -130,8 +131,10 @@ class PassRecorder(Writer):
     start, :meth:`sample` at each sampling step (and at the start and end),
     :meth:`end` at the pass end."""
     sample_at_end = True
-    """Sample the pass-end state too (the velocity field does not: its 0.1 s
-    windows would gain a one-sample window at the end of every pass)."""
+    """Sample the pass-end state too (trajectories and displacement need it).
+    Time averages do not: the pass-end state is the next pass's first sample,
+    so the mean speed would count it twice, and the velocity field's 0.1 s
+    windows would gain a one-sample window at the end of every pass."""
 
     def __init__(self, scene, passes, every_steps, cache: Optional[SampleCache] = None):
         super().__init__(PassSampling(passes, every_steps))
@@ -257,9 +260,11 @@ class CsvRows:
 class MeanSpeedRecorder(PassRecorder):
     """Mean ``|v| / v_b`` of the bed particles within ``3.1 h`` of the blade
     (centred), all depths, averaged over the samples of each pass
-    (:class:`bladeseg.analysis.MeanSpeedAccumulator`); one row of
-    ``flow/mean_speed.csv`` per pass."""
+    (:class:`bladeseg.analysis.MeanSpeedAccumulator`): the pass start and every
+    sampling step before its end (the end state opens the next pass, so each
+    state counts once); one row of ``flow/mean_speed.csv`` per pass."""
     name = "mean_speed"
+    sample_at_end = False
 
     def __init__(self, scene, passes=None, sample_interval=None, cache=None):
         interval = scene.record.sample_interval if sample_interval is None else sample_interval
