@@ -20,7 +20,7 @@ from bladeseg.analysis.bed import (
     sphere_volume, streamwise_layer_thickness)
 from bladeseg.analysis.surface import (
     FIXED_AHEAD_FRACTION, FIXED_BEHIND_FRACTION, BladeRegion, blade_frame_grid, blade_frame_profile, blade_window,
-    bump_peak, bump_profile, detect_blade_region, dominant_wavelength, fixed_blade_region, fixed_window,
+    blade_bump, bump_peak, bump_profile, detect_blade_region, dominant_wavelength, fixed_blade_region, fixed_window,
     outside_length, surface_profile, undisturbed_level)
 from bladeseg.analysis.fit import (
     AICC_MARGIN_LINEAR, AICC_MARGIN_TWO_TIMESCALE, CHI2_ALPHA, MAX_RELATIVE_ERROR, MIN_POINTS,
@@ -35,7 +35,7 @@ __all__ = [
     "measure_settled_bed", "packing_fraction", "segregation_index", "settled_depth", "solid_fraction_profile",
     "sphere_volume", "streamwise_layer_thickness",
     "FIXED_AHEAD_FRACTION", "FIXED_BEHIND_FRACTION", "BladeRegion", "blade_frame_grid", "blade_frame_profile",
-    "blade_window", "bump_peak", "bump_profile", "detect_blade_region", "dominant_wavelength",
+    "blade_window", "blade_bump", "bump_peak", "bump_profile", "detect_blade_region", "dominant_wavelength",
     "fixed_blade_region", "fixed_window", "outside_length", "surface_profile", "undisturbed_level",
     "AICC_MARGIN_LINEAR", "AICC_MARGIN_TWO_TIMESCALE", "CHI2_ALPHA", "MAX_RELATIVE_ERROR", "MIN_POINTS",
     "RUNS_TEST_ALPHA", "FitResult", "collapse", "exponential_model", "fit_exponential", "inertial_scaling",

@@ -330,19 +330,48 @@ def bump_peak(z_rel, height, level, L_z, behind=None, ahead=None):
     return float(height[i] - level), float(z_rel[i])
 
 
-def dominant_wavelength(values, L_z):
+def blade_bump(z_centres, height, blade_z, L_z, level=None):
+    """The bump of a lab-frame surface profile (``z_centres``, ``height`` from
+    :func:`surface_profile`): :func:`bump_peak` over its own bins, placed
+    relative to the blade (``level`` defaults to :func:`undisturbed_level`).
+    The one definition of the bump height, in ``metrics.csv`` and
+    ``flow/bump.csv`` alike. ``(nan, nan)`` without a blade (``blade_z`` NaN)."""
+    height = np.asarray(height, dtype=np.float64)
+    level = undisturbed_level(height) if level is None else float(level)
+    if not np.isfinite(blade_z):
+        return float("nan"), float("nan")
+    return bump_peak(relative_to_blade(np.asarray(z_centres, dtype=np.float64), blade_z, L_z), height, level, L_z)
+
+
+def dominant_wavelength(values, L_z, keep=None):
     """Dominant wavelength [m] and amplitude of a periodic profile sampled on a
-    uniform grid tiling ``L_z``: the Fourier mode ``k >= 1`` of largest
-    magnitude gives ``L_z / k`` and ``2 |c_k| / n`` (the amplitude of a pure
-    sinusoid). ``(nan, 0.0)`` when the profile is constant (no peak) or has
-    fewer than 3 points."""
+    uniform grid tiling ``L_z``, from the samples where ``keep`` (boolean,
+    default all) is True: for each wavenumber ``k = 1 .. n//2`` of the periodic
+    grid, the least-squares fit ``c + a cos(2 pi k z / L_z) + b sin(...)`` to
+    the kept samples gives the mode's amplitude ``hypot(a, b)``; the largest
+    gives ``L_z / k`` and that amplitude. On the full grid the modes are
+    orthogonal and this is the FFT's ``2 |c_k| / n`` (``|c_k| / n`` at the
+    Nyquist mode); with a gap (e.g. the blade window left out) the fit uses the
+    same admissible wavelengths of the periodic box without the gap's values.
+    ``(nan, 0.0)`` when the kept profile is constant (no peak) or has fewer
+    than 3 points."""
     v = np.asarray(values, dtype=np.float64)
     n = len(v)
-    if n < 3 or not np.all(np.isfinite(v)) or np.ptp(v) == 0:
+    keep = np.ones(n, dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
+    if keep.shape != v.shape:
+        raise ValueError(f"keep has shape {keep.shape}, values {v.shape}")
+    v_kept = v[keep]
+    if len(v_kept) < 3 or not np.all(np.isfinite(v_kept)) or np.ptp(v_kept) == 0:
         return float("nan"), 0.0
-    c = np.fft.rfft(v - v.mean())
-    mags = np.abs(c[1:])
-    if n % 2 == 0:
-        mags[-1] *= 0.5  # the Nyquist mode's real amplitude is |c|/n, not 2|c|/n
-    k = int(np.argmax(mags)) + 1
-    return float(L_z / k), float(2.0 * mags[k - 1] / n)
+    phase = 2.0 * np.pi * np.flatnonzero(keep) / n
+    best_k, best_amp = 0, -1.0
+    for k in range(1, n // 2 + 1):
+        columns = [np.ones(len(phase)), np.cos(k * phase)]
+        if 2 * k != n:  # the Nyquist mode's sine vanishes on the grid
+            columns.append(np.sin(k * phase))
+        coef = np.linalg.lstsq(np.column_stack(columns), v_kept, rcond=None)[0]
+        a, b = coef[1], (coef[2] if len(coef) > 2 else 0.0)
+        amp = float(np.hypot(a, b))
+        if amp > best_amp * (1.0 + 1e-12):
+            best_k, best_amp = k, amp
+    return float(L_z / best_k), best_amp

@@ -68,8 +68,9 @@ METRICS: tuple[Metric, ...] = (
            "analysis.detect_blade_region, analysis.outside_length"),
     Metric("surface_level", float, "m", "undisturbed free-surface height above the wall top (profile median)",
            "analysis.undisturbed_level"),
-    Metric("bump_height", float, "m", "highest surface bin above the undisturbed level",
-           "analysis.surface_profile"),
+    Metric("bump_height", float, "m", "the bump: highest surface bin from L_z/8 behind to L_z/4 ahead of the "
+                                      "blade, above the undisturbed level (as flow/bump.csv; NaN without a blade)",
+           "analysis.blade_bump"),
     Metric("kinetic_energy", float, "J", "translational + rotational kinetic energy of the bed particles",
            "engine.kinetic_energy"),
     Metric("max_overlap", float, "m", "largest contact overlap", "engine.max_overlap"),

@@ -7,7 +7,9 @@ One blade-region rule per run, the same at every record (N = 0 included):
 depth, so the excluded particle set does not change method from record to
 record (the fit holds ``Y_0`` fixed, so a change of rule would go straight into
 ``Y_max - Y_0`` and ``tau``). ``region_rule`` names the rule in every row;
-``segregation_index_whole_bed`` is ``Y_CM`` with nothing excluded.
+``segregation_index_whole_bed`` is ``Y_CM`` with nothing excluded. The
+settled-bed report (depth, packing fraction) and the layer recorder's mean
+thickness and wavelength leave out the same window (:func:`run_window`).
 
 The bump is still detected from the free surface (:func:`bladeseg.analysis.surface_profile`
 in bins ``d_S`` wide and columns ``d_S`` wide across the full width, then
@@ -15,6 +17,9 @@ in bins ``d_S`` wide and columns ``d_S`` wide across the full width, then
 mean diameter), only to report ``bump_outside_region``: how much of the
 detected bump the window leaves in (0 when it covers it, or no bump).
 Without a blade nothing is excluded (``region_method = none``).
+``bump_height`` is :func:`bladeseg.analysis.blade_bump` of the record's
+surface profile (the highest bin within ``L_z/8`` behind to ``L_z/4`` ahead of
+the blade above the level), the value ``flow/bump.csv`` gives too.
 """
 from __future__ import annotations
 
@@ -29,8 +34,8 @@ from bladeseg.io.profiles import ProfileSeries
 from bladeseg.sim.writer import PassRecord
 from bladeseg.space import wrap_periodic
 
-__all__ = ["CONCENTRATION_BIN", "DEPTH_TOLERANCE", "blade_z_of", "blade_region", "region_rule", "measure_record",
-           "settled_bed_report", "profile_series"]
+__all__ = ["CONCENTRATION_BIN", "DEPTH_TOLERANCE", "blade_z_of", "run_window", "blade_region", "region_rule",
+           "measure_record", "settled_bed_report", "profile_series"]
 
 CONCENTRATION_BIN = 4e-3
 """Height of the c_L(y) slabs [m] (the study's 4 mm)."""
@@ -55,6 +60,15 @@ def region_rule(scene) -> str:
             f"every record")
 
 
+def run_window(scene, blade_z):
+    """The run's blade window at ``blade_z`` (a :class:`bladeseg.analysis.BladeRegion`),
+    or None without a blade."""
+    if not scene.has_blade:
+        return None
+    r = scene.record
+    return A.blade_window(blade_z, scene.L_z, r.region_behind * scene.h, r.region_ahead * scene.h)
+
+
 def blade_region(scene, particles, blade_z):
     """``(region or None, detected bump span or None, z_centres, surface_height)``
     of the current state: the run's blade window, and the bump detected from
@@ -64,8 +78,7 @@ def blade_region(scene, particles, blade_z):
                                     sc.bed.d_small, sc.wall_top, L_x=sc.L_x)
     if not sc.has_blade:
         return None, None, z_c, height
-    r = sc.record
-    region = A.blade_window(blade_z, sc.L_z, r.region_behind * sc.h, r.region_ahead * sc.h)
+    region = run_window(sc, blade_z)
     detected = A.detect_blade_region(z_c, height, blade_z, sc.L_z, particle_diameter=sc.d_mean)
     return region, detected, z_c, height
 
@@ -90,13 +103,13 @@ def profile_series(scene) -> ProfileSeries:
 
 def settled_bed_report(scene, engine) -> dict:
     """Measured depth and packing fraction of the settled bed, outside the
-    fixed blade window: ``measured_depth``, ``target_depth``,
+    run's blade window (:func:`run_window`): ``measured_depth``, ``target_depth``,
     ``depth_relative_error``, ``packing_fraction``."""
     sc = scene
     p = engine.particles()
     blade_z = blade_z_of(p, sc.L_z)
-    exclude = A.fixed_window(blade_z, sc.L_z) if sc.has_blade else None
-    bed = A.measure_settled_bed(p.position, p.radius, p.kind, sc.wall_top, sc.L_x, sc.L_z, exclude=exclude)
+    bed = A.measure_settled_bed(p.position, p.radius, p.kind, sc.wall_top, sc.L_x, sc.L_z,
+                                exclude=run_window(sc, blade_z))
     return {"measured_depth": bed.depth, "target_depth": sc.h, "depth_relative_error": bed.depth / sc.h - 1.0,
             "packing_fraction": bed.packing_fraction}
 
@@ -118,6 +131,7 @@ def measure_record(scene, engine, pass_number: int, blade_start_step: int, wall_
                 f"beyond the blade window")
     y_c, c_l, solid = A.concentration_profile(p.position, p.radius, p.kind, sc.wall_top, CONCENTRATION_BIN, mask)
     level = A.undisturbed_level(height)
+    bump, _ = A.blade_bump(z_c, height, blade_z, sc.L_z, level)
     overlap = e.max_overlap()
     rate = e.n * steps / wall_seconds if wall_seconds > 0 and steps > 0 else math.nan
     row = check_row({
@@ -132,7 +146,7 @@ def measure_record(scene, engine, pass_number: int, blade_start_step: int, wall_
         "region_z_max": region.z_max if region else math.nan,
         "region_length": region.length if region else 0.0,
         "region_rule": region_rule(sc), "bump_outside_region": outside,
-        "surface_level": level, "bump_height": float(np.max(height) - level),
+        "surface_level": level, "bump_height": bump,
         "kinetic_energy": e.kinetic_energy(), "max_overlap": overlap,
         "max_overlap_over_d_small": overlap / sc.bed.d_small,
         "wall_seconds": float(wall_seconds), "particle_steps_per_second": rate,

@@ -12,16 +12,12 @@ import numpy as np
 
 from bladeseg import analysis as A
 from bladeseg.io import flow as F
+from bladeseg.sim.measure import run_window
 from bladeseg.sim.recorders import flow_scalars
 from bladeseg.sim.triggers import AtPasses, EveryPasses
 from bladeseg.sim.writer import Writer
 
-__all__ = ["BumpRecorder", "LayerRecorder", "LAYER_COLUMN"]
-
-LAYER_COLUMN = 8e-3
-"""Streamwise width of the layer-thickness columns [m] (d_L of the study);
-the slabs are the concentration profile's 4 mm."""
-LAYER_SLAB = 4e-3
+__all__ = ["BumpRecorder", "LayerRecorder"]
 
 
 class _SeriesRecorder(Writer):
@@ -81,9 +77,10 @@ class BumpRecorder(_SeriesRecorder):
     """The free surface of every record in the blade frame: the surface
     profile of the record (``profiles.npz``'s ``surface_height``) read at
     fixed distances from the blade (:func:`bladeseg.analysis.blade_frame_profile`),
-    its undisturbed level (median), and the bump: the highest point within
-    ``L_z/8`` behind to ``L_z/4`` ahead of the blade above the level, and
-    where it is (:func:`bladeseg.analysis.bump_peak`)."""
+    its undisturbed level (median), and the bump: the highest bin of the
+    record's profile within ``L_z/8`` behind to ``L_z/4`` ahead of the blade
+    above the level, and where it is (:func:`bladeseg.analysis.blade_bump`,
+    the same value as ``metrics.csv``'s ``bump_height``)."""
     name = "bump"
     NPZ, CSV, COLUMNS = F.BUMP_NPZ, F.BUMP_CSV, F.BUMP_COLUMNS
     PER_RECORD = ("height", "level", "blade_z")
@@ -99,7 +96,7 @@ class BumpRecorder(_SeriesRecorder):
         prof, L_z = record.profile, self.scene.L_z
         height = A.blade_frame_profile(prof["z_centres"], prof["surface_height"], prof["blade_z"], L_z, self.z_rel)
         level = A.undisturbed_level(prof["surface_height"])
-        bump, where = A.bump_peak(self.z_rel, height, level, L_z)
+        bump, where = A.blade_bump(prof["z_centres"], prof["surface_height"], prof["blade_z"], L_z, level)
         return {"height": height, "level": level, "blade_z": prof["blade_z"], "bump_height": bump,
                 "bump_z_rel": where}
 
@@ -107,25 +104,35 @@ class BumpRecorder(_SeriesRecorder):
 class LayerRecorder(_SeriesRecorder):
     """Thickness of the large-rich top layer along z at chosen records
     (:func:`bladeseg.analysis.streamwise_layer_thickness`, lab-frame columns
-    ``LAYER_COLUMN`` wide, 4 mm slabs), its mean, and its dominant
-    wavelength and amplitude by FFT along z
-    (:func:`bladeseg.analysis.dominant_wavelength`; NaN without a peak)."""
+    ``d_L`` wide, slabs ``d_S`` high), and over the columns whose centre lies
+    outside the run's blade window (:func:`bladeseg.sim.measure.run_window`:
+    the bump and the blade's own footprint left out) its mean, and its
+    dominant wavelength and amplitude along z
+    (:func:`bladeseg.analysis.dominant_wavelength`, the periodic box's
+    wavelengths fitted to those columns; NaN without a peak)."""
     name = "layer"
     NPZ, CSV, COLUMNS = F.LAYER_NPZ, F.LAYER_CSV, F.LAYER_COLUMNS
     PER_RECORD = ("thickness", "blade_z")
 
     def __init__(self, scene, passes, trigger=None):
         super().__init__(scene, trigger or AtPasses(passes))
-        n = max(1, int(round(scene.L_z / LAYER_COLUMN)))
+        n = max(1, int(round(scene.L_z / scene.bed.d_large)))
         self.z = (np.arange(n) + 0.5) * (scene.L_z / n)
 
     def fixed(self):
         return {"z": self.z}
 
+    def outside_window(self, blade_z) -> np.ndarray:
+        """Columns whose centre lies outside the run's blade window (all without a blade)."""
+        window = run_window(self.scene, blade_z)
+        return np.ones(len(self.z), dtype=bool) if window is None else ~window.contains(self.z)
+
     def measure(self, run, record):
         sc, p = self.scene, record.particles
         _, thickness = A.streamwise_layer_thickness(p.position, p.radius, p.kind, sc.wall_top, sc.L_z,
-                                                    z_bin=sc.L_z / len(self.z), bin_height=LAYER_SLAB)
-        wavelength, amplitude = A.dominant_wavelength(thickness, sc.L_z)
-        return {"thickness": thickness, "blade_z": record.row["blade_z"], "mean_thickness": float(np.mean(thickness)),
+                                                    z_bin=sc.L_z / len(self.z), bin_height=sc.bed.d_small)
+        keep = self.outside_window(record.row["blade_z"])
+        wavelength, amplitude = A.dominant_wavelength(thickness, sc.L_z, keep)
+        return {"thickness": thickness, "blade_z": record.row["blade_z"],
+                "mean_thickness": float(np.mean(thickness[keep])),
                 "wavelength": wavelength if math.isfinite(wavelength) else float("nan"), "amplitude": amplitude}
