@@ -171,3 +171,57 @@ def test_outside_length_of_a_span_against_the_blade_window():
     assert A.outside_length(inside, window) == pytest.approx(0.0, abs=1e-15)
     longer = A.fixed_blade_region(0.195, L_z, 0.02, 0.05)  # 0.01 behind and 0.03 ahead uncovered
     assert A.outside_length(longer, window) == pytest.approx(0.04, abs=1e-12)
+
+
+def test_dominant_wavelength_on_the_full_grid_is_the_fft():
+    """Without a mask the per-mode least-squares amplitudes are the FFT's
+    (orthogonal modes on a uniform periodic grid): 2 |c_k| / n, and |c_k| / n
+    at the Nyquist mode, for an odd and an even grid."""
+    L_z = 0.228
+    rng = np.random.default_rng(3)
+    for n in (57, 56):
+        v = rng.normal(0.01, 0.002, n)
+        c = np.abs(np.fft.rfft(v - v.mean()))[1:]
+        amp = 2.0 * c / n
+        if n % 2 == 0:
+            amp[-1] = c[-1] / n
+        k = int(np.argmax(amp)) + 1
+        lam, got = A.dominant_wavelength(v, L_z)
+        assert lam == pytest.approx(L_z / k, rel=1e-12) and got == pytest.approx(amp[k - 1], rel=1e-9)
+
+
+def test_dominant_wavelength_leaves_out_the_blade_window():
+    """A layer undulating at L_z/3 (amplitude 1 mm) plus the blade's footprint,
+    a 12 mm step over 8 of 57 columns: on the full grid the footprint's
+    k = 1 mode dominates; with those columns left out the fit recovers L_z/3
+    and 1 mm exactly (the kept samples are exactly that sinusoid)."""
+    L_z, n = 0.228, 57
+    z = (np.arange(n) + 0.5) * L_z / n
+    layer = 0.008 + 0.001 * np.sin(2 * np.pi * 3 * z / L_z + 0.4)
+    window = (z > 0.10) & (z < 0.10 + 8 * L_z / n)
+    assert window.sum() == 8
+    profile = np.where(window, layer + 0.012, layer)
+    lam, _ = A.dominant_wavelength(profile, L_z)
+    assert lam == pytest.approx(L_z)
+    lam, amp = A.dominant_wavelength(profile, L_z, ~window)
+    assert lam == pytest.approx(L_z / 3, rel=1e-12) and amp == pytest.approx(0.001, rel=1e-9)
+    lam, amp = A.dominant_wavelength(np.where(window, 0.02, 0.008), L_z, ~window)
+    assert math.isnan(lam) and amp == 0.0  # flat outside the window: no peak
+    with pytest.raises(ValueError, match="keep"):
+        A.dominant_wavelength(profile, L_z, np.ones(n - 1, dtype=bool))
+
+
+def test_blade_bump_ignores_a_higher_bin_far_from_the_blade():
+    """The bump is the highest bin from L_z/8 behind to L_z/4 ahead of the
+    blade (here a 6 mm Gaussian 12 mm ahead, across z = 0); a 20 mm spike
+    L_z/2 away is not it; no blade, no bump."""
+    L_z, n = 0.2, 50
+    z = (np.arange(n) + 0.5) * L_z / n
+    blade_z = 0.194
+    ahead = 0.012  # the peak sits on bin centre 0.006 (0.194 + 0.012 - 0.2)
+    height = 0.04 + 0.006 * np.exp(-(A.relative_to_blade(z, blade_z + ahead, L_z) / 0.01) ** 2)
+    height[np.argmin(np.abs(A.relative_to_blade(z, blade_z + 0.5 * L_z, L_z)))] = 0.06
+    bump, where = A.blade_bump(z, height, blade_z, L_z)
+    assert bump == pytest.approx(0.006, rel=1e-12) and where == pytest.approx(ahead, abs=1e-12)
+    assert A.undisturbed_level(height) == pytest.approx(0.04, abs=1e-9)
+    assert all(math.isnan(x) for x in A.blade_bump(z, height, math.nan, L_z))
