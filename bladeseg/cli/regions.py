@@ -59,21 +59,22 @@ def run(args) -> int:
 
 # --------------------------------------------------------------------------- reading
 
-def _snapshots(run_dir: Path) -> list:
-    """``[(pass, particles, blade_z)]`` of ``snapshots/pass_NNNN.npz``, by pass."""
+def _snapshot_files(run_dir: Path) -> list:
+    """``[(pass, path)]`` of ``snapshots/pass_NNNN.npz``, by pass."""
     from bladeseg.io.snapshot import snapshot_pass
+    return sorted((snapshot_pass(f), f) for f in (run_dir / "snapshots").glob("pass_*.npz")
+                  if snapshot_pass(f) is not None)
+
+
+def _load(path: Path):
+    """``(particles, blade_z)`` of one snapshot (read when needed: a study's
+    snapshots need not fit in memory together)."""
     from bladeseg.particles import ParticleArrays
-    files = sorted((snapshot_pass(f), f) for f in (run_dir / "snapshots").glob("pass_*.npz")
-                   if snapshot_pass(f) is not None)
-    out = []
-    for n, f in files:
-        try:
-            with np.load(f, allow_pickle=False) as z:
-                p = ParticleArrays(z["position"], z["radius"], z["kind"])
-                out.append((n, p, float(z["blade_z"])))
-        except (OSError, ValueError, KeyError) as err:
-            raise UsageError(f"{f} cannot be read as a snapshot ({err})") from None
-    return out
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return ParticleArrays(z["position"], z["radius"], z["kind"]), float(z["blade_z"])
+    except (OSError, ValueError, KeyError) as err:
+        raise UsageError(f"{path} cannot be read as a snapshot ({err})") from None
 
 
 def _scene(run_dir: Path):
@@ -106,47 +107,44 @@ def compare_rules(run_dir) -> dict:
     scene = _scene(run_dir)
     if not scene.has_blade:
         raise UsageError(f"{run_dir}: the scene has no blade, so there is no blade region to compare")
-    snaps = _snapshots(run_dir)
-    if not snaps or snaps[0][0] != 0:
+    files = _snapshot_files(run_dir)
+    if not files or files[0][0] != 0:
         raise UsageError(f"{run_dir / 'snapshots'} holds no pass_0000.npz (the fits hold Y_0 at N = 0); "
                          f"run with run.snapshot_every_passes >= 1")
     L_z, h = scene.L_z, scene.h
-    passes, blade_zs, windows, extents, overrun = [], [], [], [], []
-    for n, p, bz in snaps:
+    passes, blade_zs, extents, overrun = [], [], [], []
+    for n, f in files:
+        p, bz = _load(f)
         window, detected, _, _ = blade_region(scene, p, bz)
         passes.append(n)
         blade_zs.append(bz)
-        windows.append(window)
         extents.append(_bump_extent(detected, bz, L_z))
         overrun.append(A.outside_length(detected, window) if extents[-1] is not None else 0.0)
     found = [e for e in extents if e is not None]
     r = scene.record
     sizes = {RULES[0]: (r.region_behind * h, r.region_ahead * h),
              RULES[1]: (max(e[0] for e in found), max(e[1] for e in found)) if found else None,
-             RULES[2]: (0.0, 0.0),
+             RULES[2]: None,
              RULES[3]: (A.FIXED_BEHIND_FRACTION * L_z, A.FIXED_AHEAD_FRACTION * L_z)}
+    series = {rule: [] for rule in RULES if rule == RULES[2] or sizes[rule] is not None}
+    for (n, f), bz in zip(files, blade_zs):
+        p, _ = _load(f)
+        for rule, Y in series.items():
+            mask = None if sizes[rule] is None else A.blade_window(bz, L_z, *sizes[rule]).outside(p.position)
+            try:
+                Y.append(A.segregation_index(p.position, p.radius, p.kind, scene.wall_top, mask).segregation_index)
+            except ValueError as err:
+                raise RunError(f"{run_dir}: pass {n}, rule {rule!r}: {err}") from None
+    sizes[RULES[2]] = (0.0, 0.0)
     rules = []
     for rule in RULES:
         size = sizes[rule]
         entry = {"rule": rule, "behind": None if size is None else size[0],
                  "ahead": None if size is None else size[1]}
-        if size is None:
+        if rule in series:
+            entry.update(Y_CM=series[rule], fit=fit_series(passes, series[rule]))
+        else:
             entry.update(fit=None, Y_CM=None, note="no bump detected on the surface at any snapshot")
-            rules.append(entry)
-            continue
-        Y = []
-        for (n, p, bz), window in zip(snaps, windows):
-            if rule == RULES[2]:
-                mask = None
-            elif rule == RULES[0]:
-                mask = window.outside(p.position)
-            else:
-                mask = A.blade_window(bz, L_z, size[0], size[1]).outside(p.position)
-            try:
-                Y.append(A.segregation_index(p.position, p.radius, p.kind, scene.wall_top, mask).segregation_index)
-            except ValueError as err:
-                raise RunError(f"{run_dir}: pass {n}, rule {rule!r}: {err}") from None
-        entry.update(Y_CM=Y, fit=fit_series(passes, Y))
         rules.append(entry)
 
     # the run window recomputed must be what the run recorded
