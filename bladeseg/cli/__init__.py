@@ -7,6 +7,7 @@
     bladeseg presets [--rate PARTICLE_STEPS_PER_S] [--describe]
     bladeseg fit RUN_DIR
     bladeseg figures RUN_DIR [RUN_DIR ...] [--format png,svg] [--only NAME ...] [--compare-dir DIR]
+    bladeseg regions RUN_DIR [--json]
     bladeseg validate [--json] [--case NAME ...]
     bladeseg bench engine ...
     bladeseg study accuracy [--quick] ...

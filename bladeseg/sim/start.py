@@ -27,7 +27,7 @@ __all__ = ["create_run", "resume_run", "default_out_dir", "RUN_FILES"]
 
 RUN_FILES = ("scene.toml", "metrics.csv", "profiles.npz", "fit.json", CHECKPOINT_FILE, "run.log", "ycm.png")
 """Files whose presence means a run is in the directory."""
-RUN_OUTPUTS = ("movie.mp4", "movie.gif")
+RUN_OUTPUTS = ("movie.mp4", "movie.gif", "regions.json")
 """Also replaced by ``overwrite`` (with the frames), but not a sign that a run is there."""
 SCENE_FILE = "scene.toml"
 
