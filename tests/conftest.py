@@ -1,11 +1,12 @@
 """One Taichi runtime for the whole test session, on the backend and precision
 given on the command line (default cpu, f64, 2 threads)::
 
-    python3 -m pytest -q                                  # everything, f64
-    python3 -m pytest -q -m physics --precision f32       # the physics checks in f32
+    python3 -m pytest -q -n 2                             # everything, f64, two workers
+    python3 -m pytest -q -n 2 -m physics --precision f32  # the physics checks in f32
     python3 -m pytest -q -m "not slow"                    # skip the long cases
 
-CI (``.ci/run``) runs the first command, then the second. Tests that need
+CI (``.ci/run``) runs the first command, then the second. With ``-n`` (pytest-xdist)
+every worker is its own process with its own runtime, so the options apply to each. Tests that need
 another precision than the session's run it in a subprocess.
 ``tests/support.py`` holds the helpers the modules share.
 """

@@ -1,11 +1,21 @@
 """Helpers shared by the test modules (one home for each): the tiny scene the
 run tests use, and the comparison of two metric series."""
+import functools
 import math
 
 from bladeseg import config as S
 from bladeseg.io.metrics import TIMING_COLUMNS
 
 TIMING = set(TIMING_COLUMNS)
+
+
+@functools.lru_cache(maxsize=None)
+def validation_checks(case: str) -> tuple:
+    """The checks of validation case ``case`` in this session's runtime, computed
+    once per session: the per-case test and the f32-against-f64 comparison read
+    the same run instead of simulating each case twice."""
+    from bladeseg.studies import validate as V
+    return tuple(V.CASES[case]())
 
 
 def tiny_scene(*overrides):

@@ -17,7 +17,7 @@ import sys
 import pytest
 
 from bladeseg import runtime
-from bladeseg.studies import validate as V
+from support import validation_checks
 
 
 # the cases that compare with analytic values (the others check conservation,
@@ -43,7 +43,7 @@ def test_f32_gives_the_f64_values_of_the_analytic_cases():
                           timeout=600)
     assert proc.returncode in (0, 1), proc.stderr[-3000:]  # 1: a failed check, asserted by validate_test
     theirs = analytic_comparisons(json.loads(proc.stdout))
-    ours = analytic_comparisons([c.to_dict() for c in V.run_all(list(ANALYTIC_CASES))])
+    ours = analytic_comparisons([c.to_dict() for name in ANALYTIC_CASES for c in validation_checks(name)])
     assert sorted(ours) == sorted(theirs) and len(ours) >= 2 * len(ANALYTIC_CASES)
     for key, value in ours.items():
         assert theirs[key] == pytest.approx(value, rel=1e-5), key

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from bladeseg.studies import validate as V
+from support import validation_checks
 
 
 def _assert_passed(checks):
@@ -23,7 +24,7 @@ def _assert_passed(checks):
 @pytest.mark.physics
 @pytest.mark.parametrize("case", list(V.CASES))
 def test_analytic_case(case):
-    _assert_passed(V.CASES[case]())
+    _assert_passed(list(validation_checks(case)))
 
 
 @pytest.mark.physics
