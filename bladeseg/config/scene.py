@@ -12,7 +12,9 @@ from typing import Iterable, Mapping, Union
 
 from bladeseg.build import bed_grid, estimate_cost, estimate_counts
 from bladeseg.build.layout import round_half_up
-from bladeseg.config import checks, tomlio
+from bladeseg.config.checks import consistency_errors, error_text, field_errors
+from bladeseg.config.tomlio import (overridden_dict, parse_toml, read_toml_file, scene_from_dict, scene_to_dict,
+                                    scene_toml_text)
 from bladeseg.config.params import Check, at_least, param, section
 from bladeseg.config.sections import (
     GRAVITY, BedSpec, BladeSpec, ContactSpec, DomainSpec, EffectsSpec, NumericsSpec, PreparationSpec,
@@ -250,12 +252,12 @@ class Scene:
         """Check the scene; raise ``ValueError`` listing every problem (each
         message starts with the dotted key to change), warn (``UserWarning``)
         about legal but doubtful choices. Returns ``self``."""
-        errors = checks.field_errors(self)
+        errors = field_errors(self)
         if errors:
-            raise ValueError(checks.error_text(self, errors))
-        errors, notes = checks.consistency_errors(self)
+            raise ValueError(error_text(self, errors))
+        errors, notes = consistency_errors(self)
         if errors:
-            raise ValueError(checks.error_text(self, errors))
+            raise ValueError(error_text(self, errors))
         for note in notes:
             warnings.warn(f"scene {self.name!r}: {note}", UserWarning, stacklevel=2)
         return self
@@ -263,18 +265,18 @@ class Scene:
     # ---- dict / TOML ----
     def to_dict(self) -> dict:
         """Nested plain dict (TOML layout); unset optional fields are left out."""
-        return tomlio.scene_to_dict(self)
+        return scene_to_dict(self)
 
     @classmethod
     def from_dict(cls, data: Mapping, validate: bool = True) -> "Scene":
         """Scene from a nested dict; missing keys take the defaults (the study's
         reference case). Unknown keys and wrong types raise ``ValueError``."""
-        scene = tomlio.scene_from_dict(cls, data)
+        scene = scene_from_dict(cls, data)
         return scene.validate() if validate else scene
 
     def to_toml_string(self) -> str:
         """The resolved scene as TOML text (every field; unset ones as comments)."""
-        return tomlio.scene_toml_text(self)
+        return scene_toml_text(self)
 
     def to_toml(self, path: Union[str, Path]) -> Path:
         """Write the resolved scene to ``path`` as TOML; returns the path."""
@@ -285,12 +287,12 @@ class Scene:
     @classmethod
     def from_toml_string(cls, text: str, validate: bool = True) -> "Scene":
         """Read a scene from TOML text (layout of :meth:`to_toml`)."""
-        return cls.from_dict(tomlio.parse_toml(text), validate=validate)
+        return cls.from_dict(parse_toml(text), validate=validate)
 
     @classmethod
     def from_toml(cls, path: Union[str, Path], validate: bool = True) -> "Scene":
         """Read a scene from a TOML file (layout of :meth:`to_toml`)."""
-        return cls.from_dict(tomlio.read_toml_file(path), validate=validate)
+        return cls.from_dict(read_toml_file(path), validate=validate)
 
     def with_overrides(self, assignments: Union[Iterable[str], Mapping[str, object]]) -> "Scene":
         """A new scene with ``key=value`` overrides applied (the CLI's ``--set``).
@@ -300,7 +302,7 @@ class Scene:
         not valid TOML is taken as a bare string (``numerics.precision=f32``),
         and ``none`` unsets an optional field. A mapping of key to value (already
         parsed) is accepted too. The result is validated."""
-        return Scene.from_dict(tomlio.overridden_dict(self, assignments))
+        return Scene.from_dict(overridden_dict(self, assignments))
 
     def summary(self) -> str:
         """One line: geometry, counts, time step and cost."""
