@@ -21,7 +21,35 @@ def _tracer_window(scene):
     return lo * scene.h, hi * scene.h
 
 
-class TrajectoryRecorder(PassRecorder):
+class TracerRecorder(PassRecorder):
+    """What the tracer recorders share: the bands, the selection at a pass
+    start (:func:`bladeseg.analysis.band_tracers`) and its checkpoint state."""
+
+    def __init__(self, scene, passes, every_steps, cache):
+        super().__init__(scene, passes, every_steps, cache)
+        self.bands = np.array(scene.record.trajectory_bands, dtype=np.float64).reshape(-1, 2)
+        self.particle = self.species = self.band = np.zeros(0, dtype=np.int64)
+
+    def select(self, p, blade_z):
+        sc = self.scene
+        self.particle, self.species, self.band = A.band_tracers(
+            p.position, p.kind, sc.wall_top, sc.h, self.bands, _tracer_window(sc), blade_z, sc.L_z)
+
+    def tracer_state(self) -> dict:
+        return {"current": self.current, "particle": self.particle.tolist(), "species": self.species.tolist(),
+                "band": self.band.tolist()}
+
+    def load_tracers(self, state) -> bool:
+        """Restore the selection; False for a state saved before any selection."""
+        if "particle" not in state:
+            return False
+        self.current = state["current"]
+        for k in ("particle", "species", "band"):
+            setattr(self, k, np.array(state[k], dtype=np.int64))
+        return True
+
+
+class TrajectoryRecorder(TracerRecorder):
     """Tracers of each species starting in ``record.trajectory_bands`` (``y0/h``)
     and ``record.trajectory_window`` ahead of the blade (units of h), selected
     at the pass start and sampled every ``record.trajectory_interval`` through
@@ -33,7 +61,6 @@ class TrajectoryRecorder(PassRecorder):
     def __init__(self, scene, passes, interval=None, cache=None):
         interval = scene.record.trajectory_interval if interval is None else interval
         super().__init__(scene, passes, interval_steps(interval, scene.dt), cache)
-        self.bands = np.array(scene.record.trajectory_bands, dtype=np.float64).reshape(-1, 2)
         self._clear()
 
     def _clear(self):
@@ -42,9 +69,7 @@ class TrajectoryRecorder(PassRecorder):
         self.t0 = None
 
     def begin(self, run, n, p, blade_z):
-        sc = self.scene
-        self.particle, self.species, self.band = A.band_tracers(
-            p.position, p.kind, sc.wall_top, sc.h, self.bands, _tracer_window(sc), blade_z, sc.L_z)
+        self.select(p, blade_z)
         self.t, self.z, self.y = [], [], []
         self.t0 = run.engine.time
 
@@ -65,15 +90,11 @@ class TrajectoryRecorder(PassRecorder):
         self._clear()
 
     def state(self):
-        return {"current": self.current, "particle": self.particle.tolist(), "species": self.species.tolist(),
-                "band": self.band.tolist(), "t": self.t, "z": self.z, "y": self.y, "t0": self.t0}
+        return {**self.tracer_state(), "t": self.t, "z": self.z, "y": self.y, "t0": self.t0}
 
     def load_state(self, state):
-        if "particle" not in state:
+        if not self.load_tracers(state):
             return
-        self.current = state["current"]
-        for k in ("particle", "species", "band"):
-            setattr(self, k, np.array(state[k], dtype=np.int64))
         self.t, self.z, self.y, self.t0 = list(state["t"]), list(state["z"]), list(state["y"]), state["t0"]
 
     def rollback(self, run_dir, checkpoint):
@@ -88,7 +109,7 @@ class TrajectoryRecorder(PassRecorder):
         return [f"removed {dropped} trajectory files after pass {checkpoint.passes_done}"] if dropped else []
 
 
-class DisplacementRecorder(PassRecorder):
+class DisplacementRecorder(TracerRecorder):
     """Net vertical displacement over each pass of the tracers that start it in
     ``record.trajectory_bands`` and ``record.trajectory_window`` (as
     :class:`TrajectoryRecorder` picks them): per species and band, the number
@@ -98,16 +119,12 @@ class DisplacementRecorder(PassRecorder):
 
     def __init__(self, scene, passes=None, cache=None):
         super().__init__(scene, passes, None, cache)
-        self.bands = np.array(scene.record.trajectory_bands, dtype=np.float64).reshape(-1, 2)
         self.table = CsvRows(F.DISPLACEMENT, F.DISPLACEMENT_COLUMNS)
-        self.particle = self.species = self.band = np.zeros(0, dtype=np.int64)
         self.y0 = np.zeros(0)
         self.y_end = None
 
     def begin(self, run, n, p, blade_z):
-        sc = self.scene
-        self.particle, self.species, self.band = A.band_tracers(
-            p.position, p.kind, sc.wall_top, sc.h, self.bands, _tracer_window(sc), blade_z, sc.L_z)
+        self.select(p, blade_z)
         self.y0 = p.position[self.particle, 1].copy()
 
     def sample(self, run, moment, p, blade_z):
@@ -126,15 +143,11 @@ class DisplacementRecorder(PassRecorder):
         self.table.add(run.out_dir, rows)
 
     def state(self):
-        return {"current": self.current, "particle": self.particle.tolist(), "species": self.species.tolist(),
-                "band": self.band.tolist(), "y0": self.y0.tolist()}
+        return {**self.tracer_state(), "y0": self.y0.tolist()}
 
     def load_state(self, state):
-        if "particle" not in state:
+        if not self.load_tracers(state):
             return
-        self.current = state["current"]
-        for k in ("particle", "species", "band"):
-            setattr(self, k, np.array(state[k], dtype=np.int64))
         self.y0 = np.array(state["y0"], dtype=np.float64)
 
     def rollback(self, run_dir: Path, checkpoint):
