@@ -12,7 +12,7 @@ matching class names.
 from __future__ import annotations
 
 __all__ = ["BladesegError", "ConfigError", "RunError", "UsageError", "SimulationError",
-           "InvalidStateError", "CapacityError", "RunInterrupted"]
+           "InvalidStateError", "CapacityError", "RunInterrupted", "DamagedFileError"]
 
 
 class BladesegError(Exception):
@@ -25,6 +25,10 @@ class ConfigError(BladesegError, ValueError):
 
 class RunError(BladesegError, ValueError):
     """A run directory or request that cannot be used (message says why and what to do)."""
+
+
+class DamagedFileError(RunError):
+    """A file the project reads is unreadable or damaged (the message names it and what to do)."""
 
 
 class UsageError(BladesegError):
