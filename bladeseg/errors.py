@@ -12,7 +12,8 @@ matching class names.
 from __future__ import annotations
 
 __all__ = ["BladesegError", "ConfigError", "RunError", "UsageError", "SimulationError",
-           "InvalidStateError", "CapacityError", "RunInterrupted", "DamagedFileError"]
+           "InvalidStateError", "CapacityError", "RunInterrupted", "DamagedFileError",
+           "damaged_file"]
 
 
 class BladesegError(Exception):
@@ -29,6 +30,12 @@ class RunError(BladesegError, ValueError):
 
 class DamagedFileError(RunError):
     """A file the project reads is unreadable or damaged (the message names it and what to do)."""
+
+
+def damaged_file(path, problem: str, remedy: str) -> DamagedFileError:
+    """The :class:`DamagedFileError` of ``path``, in the one wording every
+    reader uses: ``<path> is damaged: <problem>; <remedy>``."""
+    return DamagedFileError(f"{path} is damaged: {problem}; {remedy}")
 
 
 class UsageError(BladesegError):
