@@ -5,6 +5,10 @@
                  [--frames-every DT] [--frame-size WxH] [--no-frames] [--no-movie]
     bladeseg resume RUN_DIR [--passes N] [--threads N] [--no-frames] [--no-movie]
     bladeseg presets [--rate PARTICLE_STEPS_PER_S] [--describe]
+    bladeseg sweep [SWEEP.toml] [--preset NAME ...] [--study shallow|all] [--grid KEY=V1,V2 ...] [--seeds K]
+                   [--set key=value ...] [--passes N] [--protocol NAME] --out DIR [--workers N] [--threads N]
+                   [--dask-scheduler ADDRESS | --dask-local N] [--retry-failed] [--dry-run] [--status]
+    bladeseg collect SWEEP_DIR | RUN_DIR ... [--out DIR]
     bladeseg fit RUN_DIR
     bladeseg figures RUN_DIR [RUN_DIR ...] [--format png,svg] [--only NAME ...] [--compare-dir DIR]
     bladeseg regions RUN_DIR [--json]
@@ -40,7 +44,8 @@ from bladeseg.errors import SimulationError
 __all__ = ["main", "build_parser", "COMMAND_MODULES", "EXIT_USAGE", "EXIT_INTERRUPTED", "EXIT_FAILED",
            "UsageError"]
 
-COMMAND_MODULES = ("run", "presets", "fit", "regions", "figures", "validate", "bench", "study", "render", "movie", "view")
+COMMAND_MODULES = ("run", "presets", "sweep", "fit", "regions", "figures", "validate", "bench", "study", "render", "movie",
+                   "view")
 """Subcommand modules in help order (``run`` registers ``run`` and ``resume``)."""
 
 
