@@ -153,8 +153,8 @@ def seed_list(seeds) -> list:
 
 
 def safe_label(text: str) -> str:
-    """A case label usable as a folder name."""
-    return re.sub(r"[^A-Za-z0-9._=+-]+", "-", text).strip("-")
+    """A case label usable as a folder name (and as a scene name)."""
+    return re.sub(r"[^A-Za-z0-9._+-]+", "-", text).strip("-._+")
 
 
 def case_sources(request: dict, base: Path) -> list:
@@ -208,7 +208,7 @@ def make_plan(request: dict, base: Path = Path("."), name: Optional[str] = None)
     for label, base_scene in case_sources(request, base):
         for point in points:
             assign = [f"{k}={v}" for k, v in zip(grid, point)]
-            case = safe_label("_".join([label] + assign))
+            case = safe_label("_".join([label] + [f"{k}-{v}" for k, v in zip(grid, point)]))
             for seed in seeds:
                 over = protocol_sets + sets + assign + [f"seed={seed}", f"name={json.dumps(case)}"]
                 if passes is not None:
