@@ -113,19 +113,22 @@ def _best_curve_fit(f, x, y, starts, bounds, sigma):
     return best
 
 
-def fit_exponential(N, Y, sigma=None, y0=None) -> FitResult:
+def fit_exponential(N, Y, sigma=None, y0=None, sigma_dof=None) -> FitResult:
     """Fit the study's exponential model to a per-pass series.
 
     ``N``: pass numbers (repeats allowed, e.g. several seeds); ``Y``: values
     (NaNs dropped); ``sigma``: optional standard deviations of ``Y``. ``Y_0``
     is the mean of the values at N = 0, or ``y0`` if given (then N = 0 is not
-    needed). ``Y_max`` and ``tau > 0`` are fitted with bounded
-    ``scipy.optimize.curve_fit`` from several starting ``tau``.
+    needed). ``sigma_dof``: the degrees of freedom of ``sigma`` when it is
+    estimated (e.g. from the spread over seeds), not known; the residual test
+    is then an F test, since with an estimated sigma the reduced chi^2 follows
+    F(n - 2, sigma_dof), not chi^2 / (n - 2). ``Y_max`` and ``tau > 0`` are
+    fitted with bounded ``scipy.optimize.curve_fit`` from several starting ``tau``.
 
     The verdict is negative when: fewer than 4 points with N > 0; tau is
     beyond the last pass (the plateau is extrapolated); the relative error of
     tau or of ``Y_max - Y_0`` exceeds 50 %; the residual signs cluster (runs
-    test p < 0.01); residuals exceed ``sigma`` (chi^2 p < 1e-3); a
+    test p < 0.01); residuals exceed ``sigma`` (chi^2, or F with ``sigma_dof``, p < 1e-3); a
     two-timescale model is preferred by AICc by more than 4, or a linear ramp
     by more than 2.
     """
@@ -209,7 +212,8 @@ def fit_exponential(N, Y, sigma=None, y0=None) -> FitResult:
         reasons.append(f"Y_max not resolved (error {y_max_err:.2g} against a rise of {amp:.2g})")
     if runs_p < RUNS_TEST_ALPHA:
         reasons.append(f"systematic residuals: {runs} runs of residual signs in {n} points (p = {runs_p:.2g})")
-    if reduced_chi2 is not None and stats.chi2.sf(chi2_exp, dof) < CHI2_ALPHA:
+    if reduced_chi2 is not None and (stats.chi2.sf(chi2_exp, dof) if sigma_dof is None else
+                                     stats.f.sf(reduced_chi2, dof, sigma_dof)) < CHI2_ALPHA:
         reasons.append(f"residuals exceed the given sigma (reduced chi^2 = {reduced_chi2:.3g})")
     if aicc["exponential"] - aicc["two_timescale"] > AICC_MARGIN_TWO_TIMESCALE:
         reasons.append(f"a two-timescale model fits better (AICc lower by "
