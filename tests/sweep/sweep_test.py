@@ -184,3 +184,14 @@ def test_killed_sweep_rerun_loses_and_repeats_nothing(tmp_path):
         a, b = read_metrics(ref / "runs" / f"tiny_s{seed}"), read_metrics(cut / "runs" / f"tiny_s{seed}")
         assert [r["pass"] for r in b] == [0, 1, 2, 3]
         same_metrics(a, b)
+
+
+@pytest.mark.parametrize("key, values, attr", [
+    ("blade.speed", ["0.2", "0.8"], lambda s: s.blade.speed),
+    ("bed.large_fraction", ["0.25", "0.75"], lambda s: s.bed.large_fraction),
+    ("bed.d_small", ["0.003", "0.0045"], lambda s: s.bed.d_small),
+    ("contact.friction", ["0.1", "0.6"], lambda s: s.contact.friction),
+])
+def test_keys_beyond_the_study_grid_work_the_same_way(key, values, attr):
+    plan = plan_of(presets=["tiny"], grid={key: values})
+    assert [attr(r.scene) for r in plan.runs] == [float(v) for v in values]
