@@ -102,8 +102,8 @@ def run(args) -> int:
         steps, seconds = estimate(plan, status)
         for r in plan.runs:
             print(f"{r.id}: {r.scene.summary()}")
-        print(f"{len(plan.runs)} runs; {steps:.3g} particle-steps left, about {seconds / 3600:.2g} h for one worker "
-              f"at the measured CPU rates; plan in {out}/sweep.toml")
+        print(f"{len(plan.runs)} runs; {steps:.3g} particle-steps left, about {seconds / 3600:.2g} h of 2 CPU cores "
+              f"at the rates of 'bladeseg presets'; plan in {out}/sweep.toml")
         return 0
     executor = make_executor(args)
     status = run_sweep(plan, out, executor, retry_failed=args.retry_failed)

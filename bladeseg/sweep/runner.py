@@ -57,7 +57,7 @@ class SweepLock:
 
 
 def estimate(plan: SweepPlan, status: StatusTable, rate: Optional[float] = None) -> tuple:
-    """(particle-steps left, seconds left for one worker) from the scenes' sizes
+    """(particle-steps left, seconds left on 2 CPU cores) from the scenes' sizes
     and ``rate`` (particle-steps/s per run; default: the measured CPU rates of
     :func:`bladeseg.cli.presets.estimated_rate`)."""
     from bladeseg.cli.presets import estimated_rate
@@ -116,8 +116,8 @@ def run_sweep(plan: SweepPlan, out: Path, executor, *, retry_failed: bool = Fals
         steps, seconds = estimate(plan, status, rate)
         echo(f"sweep {plan.name}: {len(plan.runs)} runs, {status.counts()['done']} done, {len(todo)} to run"
              + (f", {n_failed} failed (--retry-failed to run them again)" if n_failed else "")
-             + f"; {steps:.3g} particle-steps left, about {seconds / 3600:.2g} h for one worker at the measured "
-               f"CPU rates; {executor.describe()}")
+             + f"; {steps:.3g} particle-steps left, about {seconds / 3600:.2g} h of 2 CPU cores at the rates of "
+               f"'bladeseg presets'; {executor.describe()}")
         if not todo:
             return status
         specs = [task_spec(out, r, threads=getattr(executor, "threads", None)) for r in todo]
