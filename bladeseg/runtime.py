@@ -11,12 +11,15 @@ vectors are narrowed to f32.
 from __future__ import annotations
 
 import contextlib
+import io
+import os
 import sys
 from dataclasses import dataclass
 
 import taichi as ti
 
 from bladeseg.backends import ARCHES, PRECISIONS
+from bladeseg.errors import ConfigError
 POSITION_DTYPE = ti.f64
 
 
@@ -64,17 +67,68 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
         kwargs["log_level"] = ti.INFO
     if threads is not None and arch == "cpu":
         kwargs["cpu_max_num_threads"] = threads
-    # ti.init prints "[Taichi] Starting on arch=..." to stdout unconditionally;
-    # keep stdout clean for the JSON/CSV that bladeseg commands print
-    with contextlib.redirect_stdout(sys.stderr):
-        ti.init(**kwargs)
-    actual = ti.lang.impl.current_cfg().arch
-    if arch != "cpu" and actual == ti.cpu:
-        import warnings
-        warnings.warn(f"backend {arch!r} is not available here; Taichi fell back to cpu")
-        want = Runtime("cpu", precision, threads)
+    if arch == "cpu":
+        # ti.init prints "[Taichi] Starting on arch=..." to stdout unconditionally;
+        # keep stdout clean for the JSON/CSV that bladeseg commands print
+        with contextlib.redirect_stdout(sys.stderr):
+            ti.init(**kwargs)
+    else:
+        _init_gpu(arch, kwargs, quiet)
     _current = want
     return want
+
+
+def _init_gpu(arch: str, kwargs: dict, quiet: bool) -> None:
+    """``ti.init`` on a GPU backend, or :class:`ConfigError` naming the
+    backends available here. Taichi falls back to the CPU when the backend
+    has no driver or device, which would run a scene that asks for ``arch``
+    elsewhere than it says (and refuse its second ``init``); its fallback
+    warnings are held back so the refusal is one line."""
+    banner = io.StringIO()
+    level = os.environ.get("TI_LOG_LEVEL")
+    if quiet:  # ti.init reads the level from the environment (an argument would warn that it overrides it)
+        os.environ["TI_LOG_LEVEL"] = "error"
+    try:
+        with contextlib.redirect_stdout(banner):
+            ti.init(**kwargs)
+    finally:
+        if level is None:
+            os.environ.pop("TI_LOG_LEVEL", None)
+        else:
+            os.environ["TI_LOG_LEVEL"] = level
+    if ti.lang.impl.current_cfg().arch == ti.cpu:
+        ti.reset()
+        _restore_log_level()
+        what = "no GPU backend" if arch == "gpu" else f"the {arch} backend"
+        raise ConfigError(f"numerics.arch = {arch!r} (--arch {arch}): {what} is not available on this "
+                          f"machine (no driver or device found); backends available here: "
+                          f"{', '.join(available_arches())}; use one of them, e.g. --arch cpu")
+    _restore_log_level()
+    sys.stderr.write(banner.getvalue())
+
+
+def _restore_log_level() -> None:
+    ti.set_logging_level(os.environ.get("TI_LOG_LEVEL", "warn"))
+
+
+def available_arches() -> tuple[str, ...]:
+    """``cpu`` and each GPU backend whose driver this Taichi build finds here
+    (probed without starting it: a driver without a usable device still
+    counts). Quiet: the probes' warnings are held back."""
+    from taichi._lib import core as ti_core
+    probes = {"cuda": ti_core.with_cuda, "vulkan": ti_core.with_vulkan, "metal": ti_core.with_metal}
+    found = ["cpu"]
+    ti.set_logging_level(ti.ERROR)
+    try:
+        for name, probe in probes.items():
+            try:
+                if probe():
+                    found.append(name)
+            except Exception:  # noqa: BLE001 - a probe that fails means the backend is not there
+                pass
+    finally:
+        _restore_log_level()
+    return tuple(found)
 
 
 def ensure_init(**kwargs) -> Runtime:

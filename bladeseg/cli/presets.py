@@ -3,33 +3,7 @@ from __future__ import annotations
 
 __all__ = ["register", "run", "MEASURED_RATES", "estimated_rate", "duration"]
 
-MEASURED_RATES = ((3881, 3.4e6), (14790, 1.05e7), (46047, 5.6e6))
-"""Throughput [particle-steps/s] on 2 CPU cores in f64: the ``demo`` preset
-(3881 particles, 30 passes) and one full pass of ``h5.7-r2.5`` (14 790
-particles), measured; for the ``h11`` beds (46 047 particles) that pass's
-rate times 0.53, the ratio of ``bladeseg bench engine`` throughputs of the
-h = 11 d_L bed and the shallow one timed alternately (docs/performance.md).
-``bladeseg presets`` interpolates in the particle count between them and
-holds the last value beyond (the ``h16.3`` beds were not measured)."""
-
-
-def estimated_rate(n_particles: int) -> float:
-    for (n0, r0), (n1, r1) in zip(MEASURED_RATES, MEASURED_RATES[1:]):
-        if n_particles <= n1:
-            w = max(0.0, (n_particles - n0) / (n1 - n0))
-            return r0 + w * (r1 - r0)
-    return MEASURED_RATES[-1][1]
-
-
-def duration(seconds: float) -> str:
-    """A duration in the largest unit that keeps it readable."""
-    if seconds < 90:
-        return f"{seconds:.0f} s"
-    if seconds < 5400:
-        return f"{seconds / 60:.0f} min"
-    if seconds < 2 * 86400:
-        return f"{seconds / 3600:.1f} h"
-    return f"{seconds / 86400:.1f} d"
+from bladeseg.config.resources import MEASURED_RATES, duration, estimated_rate  # noqa: F401 - re-exported
 
 
 def register(subparsers):

@@ -5,10 +5,12 @@ lattices against the smallest particle). Every message starts with the dotted
 key to change."""
 from __future__ import annotations
 
+import math
 import typing
 
-from bladeseg.build import bed_grid, blade_layout, wall_lattice
+from bladeseg.build import bed_grid, blade_layout, estimate_counts, wall_lattice
 from bladeseg.config.params import declared_fields, type_error, value_error
+from bladeseg.config.resources import resource_errors
 from bladeseg.config.sections import SECTIONS
 
 
@@ -17,6 +19,12 @@ MIN_LENGTH_OVER_H = 5.0
 behind it through the periodic boundary (the study uses 9.5 h and 6.5 h)."""
 REL_TOL = 1e-9
 """The spec's relative floating-point slack for "exactly at the limit" inputs."""
+MAX_BLADE_STEP = 0.1
+"""Largest blade advance per time step, in smallest bed diameters: beyond it a
+sphere in the blade's way is pushed a tenth of its diameter into it within
+one step, before any contact force has acted, and the linear spring answers
+with a force spike the step cannot resolve (the study moves 2.5e-4 d_S per
+step, the demo 0.009)."""
 
 
 def declared_values(scene):
@@ -118,6 +126,17 @@ def consistency_errors(scene) -> tuple[list[str], list[str]]:
                 f"{0.5 * d_min * mm:.2f} mm; use a smaller blade.diameter")
 
     errors += record_errors(scene)
+    errors += species_errors(scene)
+    if scene.has_blade and scene.blade.speed * scene.dt > MAX_BLADE_STEP * d_min:
+        errors.append(
+            f"numerics.tc_over_dt = {scene.numerics.tc_over_dt:g} with blade.speed = {scene.blade.speed:g} m/s: "
+            f"the blade moves {scene.blade.speed * scene.dt * mm:.3g} mm per step of dt = {scene.dt:.3g} s, more "
+            f"than {MAX_BLADE_STEP:g} of the smallest bed diameter ({d_min * mm:.2f} mm): a sphere in its way "
+            f"would be pushed that deep into it within one step. Use numerics.tc_over_dt >= "
+            f"{math.ceil(scene.blade.speed * scene.contact.contact_time / (MAX_BLADE_STEP * d_min))}, or a "
+            f"slower blade.speed")
+    if not errors:  # the estimates need a consistent scene
+        errors += resource_errors(scene, estimate_counts(scene))
 
     p = scene.preparation
     if p.start == "time" and p.blade_start_time < scene.rest_check_after:
@@ -130,6 +149,17 @@ def consistency_errors(scene) -> tuple[list[str], list[str]]:
             f"preparation.max_settle_time = {p.max_settle_time:g} s is less than twice the free-fall time "
             f"of the initial grid ({scene.rest_check_after:.2f} s): the bed cannot be at rest by then")
     return errors, notes
+
+
+def species_errors(scene) -> list[str]:
+    """Both species are in the bed: with one, Y_CM = (y_L/y_CM - 1)/(1 - c_L)
+    is undefined (no large or no small particles to segregate)."""
+    if scene.n_large >= 1 and scene.n_small >= 1:
+        return []
+    missing = "large" if scene.n_large < 1 else "small"
+    return [f"bed.large_fraction = {scene.bed.large_fraction:g} gives {scene.n_large} large and {scene.n_small} "
+            f"small particles in this box: with no {missing} particle the segregation index Y_CM is undefined; "
+            f"use a large_fraction further from {0 if missing == 'large' else 1} or a larger bed"]
 
 
 def record_errors(scene) -> list[str]:

@@ -15,7 +15,8 @@ from bladeseg.build.layout import round_half_up
 from bladeseg.config.checks import consistency_errors, error_text, field_errors
 from bladeseg.config.tomlio import (overridden_dict, parse_toml, read_toml_file, scene_from_dict, scene_to_dict,
                                     scene_toml_text)
-from bladeseg.config.params import Check, at_least, param, section
+from bladeseg.config.params import Check, param, section
+from bladeseg.errors import ConfigError, DamagedFileError
 from bladeseg.config.sections import (
     GRAVITY, BedSpec, BladeSpec, ContactSpec, DomainSpec, EffectsSpec, NumericsSpec, PreparationSpec,
     RecordSpec, RunSpec, WallSpec)
@@ -37,7 +38,10 @@ class Scene:
         lambda v: bool(NAME_PATTERN.match(v)),
         "{key} must be usable as a folder name (letters, digits, '.', '_', '+', '-'; "
         "starting with a letter or digit), got {value!r}"))
-    seed: int = param(0, "-", "fixes every random draw of the builder", at_least(0, "a non-negative integer"))
+    seed: int = param(0, "-", "fixes every random draw of the builder", Check(
+        lambda v: 0 <= v < 2 ** 63,
+        "{key} must be an integer from 0 to 2**63 - 1 (TOML integers are 64-bit: scene.toml could not hold "
+        "it), got {value!r}"))
     bed: BedSpec = section(BedSpec)
     domain: DomainSpec = section(DomainSpec)
     wall: WallSpec = section(WallSpec)
@@ -249,15 +253,15 @@ class Scene:
 
     # ---- validation ----
     def validate(self) -> "Scene":
-        """Check the scene; raise ``ValueError`` listing every problem (each
+        """Check the scene; raise ``ConfigError`` (a ``ValueError``) listing every problem (each
         message starts with the dotted key to change), warn (``UserWarning``)
         about legal but doubtful choices. Returns ``self``."""
         errors = field_errors(self)
         if errors:
-            raise ValueError(error_text(self, errors))
+            raise ConfigError(error_text(self, errors))
         errors, notes = consistency_errors(self)
         if errors:
-            raise ValueError(error_text(self, errors))
+            raise ConfigError(error_text(self, errors))
         for note in notes:
             warnings.warn(f"scene {self.name!r}: {note}", UserWarning, stacklevel=2)
         return self
@@ -291,8 +295,19 @@ class Scene:
 
     @classmethod
     def from_toml(cls, path: Union[str, Path], validate: bool = True) -> "Scene":
-        """Read a scene from a TOML file (layout of :meth:`to_toml`)."""
-        return cls.from_dict(read_toml_file(path), validate=validate)
+        """Read a scene from a TOML file (layout of :meth:`to_toml`). An empty
+        file (no keys) is refused rather than read as the default scene, and
+        every refusal names the file."""
+        data = read_toml_file(path)
+        if not data:
+            raise DamagedFileError(
+                f"{path}: the scene file holds no keys (empty?): it would silently run the default scene "
+                f"h5.7-r2.5; write the keys to change (e.g. name = \"mine\", [bed] depth_over_dL = 5.7), "
+                f"or start from a preset with --preset NAME")
+        try:
+            return cls.from_dict(data, validate=validate)
+        except ValueError as err:  # unknown keys, wrong types (tomlio, params) and refused values
+            raise ConfigError(f"{path}: {err}") from None
 
     def with_overrides(self, assignments: Union[Iterable[str], Mapping[str, object]]) -> "Scene":
         """A new scene with ``key=value`` overrides applied (the CLI's ``--set``).

@@ -31,6 +31,14 @@ WALL_LATTICES = ("triangular", "square")
 MAX_PACKING_FRACTION = math.pi / (3.0 * math.sqrt(2.0))
 """The densest packing of equal spheres, pi/(3 sqrt 2)."""
 
+MIN_DENSITY, MAX_DENSITY = 10.0, 25000.0
+"""Densities of solid grains [kg/m^3]: expanded polystyrene beads (about 15)
+to osmium (22 590), the densest element. Outside them a value is a unit
+mistake (g/cm^3 for kg/m^3); masses that small also underflow in f32."""
+MAX_FRICTION = 10.0
+"""Largest Coulomb coefficient accepted: measured coefficients of dry grains
+are below about 1.5; beyond a few a contact never slides."""
+
 
 def damping_rate(contact_time: float, restitution: float) -> float:
     """gamma_n = -ln(epsilon) / t_c  [1/s]."""
@@ -55,13 +63,18 @@ class BedSpec:
     d_small: float = param(4e-3, "m", "nominal diameter of the small species", positive(LENGTH))
     large_fraction: float = param(
         0.5, "-", "c_L, volume fraction of large particles in the bed",
-        Check(lambda v: 0.0 <= v <= 1.0, "{key} is a volume fraction and must be in [0, 1], got {value!r}"))
+        Check(lambda v: 0.0 < v < 1.0,
+              "{key} is a volume fraction of two species and must be in (0, 1), got {value!r}: with one "
+              "species (0 or 1) the segregation index Y_CM = (y_L/y_CM - 1)/(1 - c_L) is undefined"))
     polydispersity: float = param(
         0.1, "-", "p: diameters uniform in [(1-p) d, (1+p) d]",
         Check(lambda v: 0.0 <= v < 0.5,
               "{key} must be in [0, 0.5) (0.1 draws diameters in [0.9 d, 1.1 d]), got {value!r}"))
-    density: float = param(2500.0, "kg/m^3", "particle material density (glass)",
-                           positive("a positive density in kg/m^3"))
+    density: float = param(
+        2500.0, "kg/m^3", "particle material density (glass)",
+        Check(lambda v: MIN_DENSITY <= v <= MAX_DENSITY,
+              f"{{key}} must be a solid's density, {MIN_DENSITY:g} to {MAX_DENSITY:g} kg/m^3 (expanded polystyrene "
+              f"beads to osmium; glass 2500), got {{value!r}}"))
     packing_fraction: float = param(
         0.62, "-", "phi, turns h into a solid volume phi*L_x*L_z*h",
         Check(lambda v: 0.0 < v <= MAX_PACKING_FRACTION,
@@ -108,8 +121,11 @@ class ContactSpec:
     restitution: float = param(
         0.8, "-", "epsilon, normal coefficient of restitution",
         Check(lambda v: 0.0 < v <= 1.0, "{key} must be in (0, 1] (1 = elastic), got {value!r}"))
-    friction: float = param(0.4, "-", "mu, Coulomb friction coefficient (all contacts)",
-                            at_least(0.0, "a non-negative friction coefficient"))
+    friction: float = param(
+        0.4, "-", "mu, Coulomb friction coefficient (all contacts)",
+        Check(lambda v: 0.0 <= v <= MAX_FRICTION,
+              f"{{key}} must be a friction coefficient in [0, {MAX_FRICTION:g}] (glass 0.1-0.5; above a few the "
+              f"contacts never slide, so larger values only hide a typo), got {{value!r}}"))
     normal_clamp: bool = param(False, "-", "clamp the normal force at zero (not the study's model)")
     kinematic_mass: str = param("infinite", "-", "m_eff of wall/blade spheres: infinite or sphere",
                                 one_of(KINEMATIC_MASSES))

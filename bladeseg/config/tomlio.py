@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Iterable, Mapping, Union
 
 from bladeseg.config.params import coerce, declared_fields
+from bladeseg.errors import DamagedFileError
 from bladeseg.config.sections import SECTIONS
 
 if sys.version_info >= (3, 11):
@@ -144,9 +145,21 @@ def parse_toml(text: str, where: str = "") -> dict:
 
 
 def read_toml_file(path: Union[str, Path]) -> dict:
-    """The TOML file at ``path`` as a dict."""
+    """The TOML file at ``path`` as a dict; :class:`~bladeseg.errors.DamagedFileError`
+    naming the file (and the line) when it is not UTF-8 text or not TOML."""
     path = Path(path)
-    return parse_toml(path.read_text(encoding="utf-8"), where=str(path))
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = raw[:err.start].count(b"\n") + 1
+        raise DamagedFileError(f"{path}: line {line} is not UTF-8 text ({err.reason}); a TOML file is UTF-8 "
+                               f"text: save it as UTF-8 or remove that byte") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise DamagedFileError(f"{path}: not valid TOML: {exc}; fix that line (key = value lines under "
+                               f"[section] headers, strings in quotes)") from None
 
 
 def overridden_dict(scene, assignments: Union[Iterable[str], Mapping[str, object]]) -> dict:
