@@ -11,14 +11,15 @@ from pathlib import Path
 import numpy as np
 
 from bladeseg.analysis.fit import fit_exponential
-from bladeseg.errors import RunError
+from bladeseg.errors import RunError, damaged_file
 from bladeseg.io.atomic import atomic_text
 from bladeseg.io.jsonsafe import clean_json, json_default
 from bladeseg.io.metrics import read_metrics
 
-__all__ = ["FIT_FILE", "fit_series", "refit"]
+__all__ = ["FIT_FILE", "fit_series", "refit", "read_fit"]
 
 FIT_FILE = "fit.json"
+FIT_REMEDY = "it is derived from metrics.csv: 'bladeseg fit RUN_DIR' writes it again"
 
 
 def fit_series(N, Y) -> dict:
@@ -49,3 +50,25 @@ def refit(run_dir, write: bool = True) -> dict:
         atomic_text(Path(run_dir) / FIT_FILE, json.dumps(clean_json(result), indent=2, allow_nan=False,
                                                           default=json_default) + "\n")
     return result
+
+
+def read_fit(run_dir):
+    """``fit.json`` of a run as a dict, or None when there is none;
+    :class:`~bladeseg.errors.DamagedFileError` naming the file when it is not
+    the JSON object :func:`fit_series` writes (with its ``N`` and ``Y_CM``
+    lists of one length)."""
+    path = Path(run_dir) / FIT_FILE
+    if not path.exists():
+        return None
+    try:
+        fit = json.loads(path.read_text(encoding="utf-8"))
+    except (IsADirectoryError, PermissionError) as err:
+        raise damaged_file(path, f"it cannot be read ({err.strerror or err})", FIT_REMEDY) from None
+    except ValueError as err:  # JSONDecodeError and UnicodeDecodeError
+        raise damaged_file(path, f"it is not JSON ({err})", FIT_REMEDY) from None
+    if not isinstance(fit, dict):
+        raise damaged_file(path, f"it holds a JSON {type(fit).__name__}, not the fit's object", FIT_REMEDY)
+    N, Y = fit.get("N"), fit.get("Y_CM")
+    if not (isinstance(N, list) and isinstance(Y, list) and len(N) == len(Y)):
+        raise damaged_file(path, "its N and Y_CM are not two lists of one length", FIT_REMEDY)
+    return fit

@@ -17,7 +17,7 @@ from typing import Sequence, Union
 
 import numpy as np
 
-from bladeseg.errors import RunError
+from bladeseg.errors import RunError, damaged_file
 
 __all__ = ["Metric", "METRICS", "COLUMN_NAMES", "TIMING_COLUMNS", "METRIC_COLUMNS", "format_value",
            "parse_value", "check_row", "read_metrics", "metrics_as_arrays", "MetricsFile", "markdown_table"]
@@ -88,6 +88,7 @@ TIMING_COLUMNS = tuple(m.name for m in METRICS if m.timing)
 METRIC_COLUMNS = tuple((m.name, m.type, m.unit, m.meaning) for m in METRICS)
 """(name, type, unit, meaning) in file order."""
 _TYPES = {m.name: m.type for m in METRICS}
+_TYPE_WORDS = {int: "an integer", float: "a number"}
 
 
 def format_value(value) -> str:
@@ -124,21 +125,46 @@ def check_row(row: dict) -> dict:
     return row
 
 
+METRICS_REMEDY = ("the run appends one line per record: a damaged line is usually the last one, cut by a "
+                  "crash; resume from the checkpoint (it trims the file) or restore it from a backup")
+REQUIRED_COLUMNS = ("pass", "segregation_index")
+
+
 def read_metrics(run_dir: Union[str, Path]) -> list[dict]:
-    """Rows of ``metrics.csv`` as dicts (typed; undefined floats are NaN)."""
+    """Rows of ``metrics.csv`` as dicts (typed; undefined floats are NaN);
+    :class:`~bladeseg.errors.DamagedFileError` naming the file and the line
+    when it is not a table bladeseg writes (no header, binary content, a line
+    with another number of fields, a value of the wrong type)."""
     path = Path(run_dir) / METRICS_FILE
     if not path.exists():
         raise RunError(f"{path} does not exist (not a bladeseg run directory?)")
-    with open(path, newline="", encoding="utf-8") as f:
-        reader = csv.reader(f)
-        header = next(reader, None)
-        if header is None:
-            return []
-        rows = []
-        for line_no, values in enumerate(reader, start=2):
-            if len(values) != len(header):
-                raise RunError(f"{path}:{line_no}: {len(values)} fields, header has {len(header)}")
-            rows.append({k: parse_value(k, v) for k, v in zip(header, values)})
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            table = list(csv.reader(f))
+    except (IsADirectoryError, PermissionError) as err:
+        raise damaged_file(path, f"it cannot be read ({err.strerror or err})", METRICS_REMEDY) from None
+    except (UnicodeDecodeError, csv.Error) as err:
+        raise damaged_file(path, f"it is not a UTF-8 CSV table ({err})", METRICS_REMEDY) from None
+    if not table:
+        raise damaged_file(path, "it is empty (not even the header the run writes first)", METRICS_REMEDY)
+    header = table[0]
+    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+    if missing or len(set(header)) != len(header):
+        raise damaged_file(path, f"its header line is not a metrics header (missing {', '.join(missing)})"
+                           if missing else "its header repeats a column", METRICS_REMEDY)
+    rows = []
+    for line_no, values in enumerate(table[1:], start=2):
+        if len(values) != len(header):
+            raise damaged_file(path, f"line {line_no} has {len(values)} fields, the header {len(header)}",
+                               METRICS_REMEDY)
+        row = {}
+        for k, v in zip(header, values):
+            try:
+                row[k] = parse_value(k, v)
+            except ValueError:
+                raise damaged_file(path, f"line {line_no}, column {k}: {v[:40]!r} is not {_TYPE_WORDS[_TYPES[k]]}",
+                                   METRICS_REMEDY) from None
+        rows.append(row)
     return rows
 
 

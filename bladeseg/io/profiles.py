@@ -16,21 +16,36 @@ import numpy as np
 
 from bladeseg.errors import RunError
 from bladeseg.io.atomic import atomic_savez
+from bladeseg.io.npzfile import read_npz, require_shape
 
 __all__ = ["PROFILES_FILE", "ProfileSeries", "read_profiles"]
 
 PROFILES_FILE = "profiles.npz"
+REQUIRED = ("pass", "y_centres", "c_large", "solid_volume", "z_centres", "surface_height", "blade_z",
+            "region_z_min", "region_z_max")
 PER_RECORD = ("pass", "c_large", "solid_volume", "surface_height", "z_centres", "blade_z", "region_z_min",
               "region_z_max")
 
 
+PROFILES_REMEDY = ("restore it from a backup or rerun the run with --overwrite (the run writes it; the "
+                   "figures that need it are skipped meanwhile)")
+
+
 def read_profiles(run_dir: Union[str, Path]) -> dict:
-    """``profiles.npz`` as a dict of arrays (layout in the module docstring)."""
+    """``profiles.npz`` as a dict of arrays (layout in the module docstring);
+    :class:`~bladeseg.errors.DamagedFileError` naming the file if it is not
+    an archive of these arrays with consistent shapes."""
     path = Path(run_dir) / PROFILES_FILE
-    if not path.exists():
-        raise RunError(f"{path} does not exist")
-    with np.load(path, allow_pickle=False) as z:
-        return {k: z[k] for k in z.files}
+    arrays = read_npz(path, PROFILES_REMEDY, required=REQUIRED)
+    n = require_shape(path, arrays, "pass", (None,), PROFILES_REMEDY).shape[0]
+    n_y = require_shape(path, arrays, "y_centres", (None,), PROFILES_REMEDY).shape[0]
+    n_z = require_shape(path, arrays, "z_centres", (None,), PROFILES_REMEDY).shape[0]
+    for key in ("c_large", "solid_volume"):
+        require_shape(path, arrays, key, (n, n_y), PROFILES_REMEDY)
+    require_shape(path, arrays, "surface_height", (n, n_z), PROFILES_REMEDY)
+    for key in ("blade_z", "region_z_min", "region_z_max"):
+        require_shape(path, arrays, key, (n,), PROFILES_REMEDY)
+    return arrays
 
 
 class ProfileSeries:
@@ -75,16 +90,16 @@ class ProfileSeries:
         self.records = {k: [] for k in PER_RECORD}
         if not path.exists():
             return 0
-        with np.load(path, allow_pickle=False) as z:
-            keep = z["pass"] <= last_pass
-            if int(keep.sum()) != expected:
-                raise RunError(f"{path} holds {int(keep.sum())} records up to pass {last_pass}, "
-                               f"metrics.csv {expected}")
-            z_centres = z["z_centres"]
-            for i in np.flatnonzero(keep):
-                self.append({"pass": int(z["pass"][i]), "c_large": z["c_large"][i],
-                             "solid_volume": z["solid_volume"][i], "surface_height": z["surface_height"][i],
-                             "z_centres": z_centres, "blade_z": float(z["blade_z"][i]),
-                             "region_z_min": float(z["region_z_min"][i]),
-                             "region_z_max": float(z["region_z_max"][i])})
-            return int((~keep).sum())
+        z = read_profiles(run_dir)
+        keep = z["pass"] <= last_pass
+        if int(keep.sum()) != expected:
+            raise RunError(f"{path} holds {int(keep.sum())} records up to pass {last_pass}, "
+                           f"metrics.csv {expected}")
+        z_centres = z["z_centres"]
+        for i in np.flatnonzero(keep):
+            self.append({"pass": int(z["pass"][i]), "c_large": z["c_large"][i],
+                         "solid_volume": z["solid_volume"][i], "surface_height": z["surface_height"][i],
+                         "z_centres": z_centres, "blade_z": float(z["blade_z"][i]),
+                         "region_z_min": float(z["region_z_min"][i]),
+                         "region_z_max": float(z["region_z_max"][i])})
+        return int((~keep).sum())

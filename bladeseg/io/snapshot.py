@@ -17,10 +17,13 @@ from typing import Union
 
 import numpy as np
 
+from bladeseg.errors import damaged_file
 from bladeseg.io.atomic import atomic_savez, atomic_write
+from bladeseg.io.npzfile import read_npz as read_npz_file
+from bladeseg.io.npzfile import require_finite, require_shape
 
-__all__ = ["SnapshotInfo", "FORMATS", "snapshot_path", "write_npz", "write_dump", "write_vtk", "read_dump",
-           "snapshot_pass"]
+__all__ = ["SnapshotInfo", "FORMATS", "snapshot_path", "write_npz", "write_dump", "write_vtk", "read_npz",
+           "read_dump", "read_vtk", "snapshot_pass"]
 
 FORMATS = ("npz", "dump", "vtk")
 SNAPSHOT_PREFIX = "pass_"
@@ -105,10 +108,48 @@ def write_vtk(path, particles, box, info: SnapshotInfo) -> Path:
 WRITERS = {"npz": write_npz, "dump": write_dump, "vtk": write_vtk}
 
 
+SNAPSHOT_REMEDY = ("snapshots are written once per record and never rewritten: restore it from a backup, "
+                   "or leave it out (the run's other files do not depend on it)")
+NPZ_ARRAYS = ("position", "velocity", "radius", "kind", "box", "pass_number", "time")
+"""Arrays every ``pass_NNNN.npz`` holds (and the readers need)."""
+
+
+def read_npz(path: Union[str, Path]) -> dict:
+    """A ``pass_NNNN.npz`` snapshot as a dict of arrays;
+    :class:`~bladeseg.errors.DamagedFileError` naming the file when it is not
+    one (unreadable, lacking an array, shapes that disagree, non-finite
+    positions)."""
+    a = read_npz_file(path, SNAPSHOT_REMEDY, required=NPZ_ARRAYS)
+    n = require_shape(path, a, "position", (None, 3), SNAPSHOT_REMEDY).shape[0]
+    require_shape(path, a, "velocity", (n, 3), SNAPSHOT_REMEDY)
+    require_shape(path, a, "radius", (n,), SNAPSHOT_REMEDY)
+    require_shape(path, a, "kind", (n,), SNAPSHOT_REMEDY)
+    require_shape(path, a, "box", (3,), SNAPSHOT_REMEDY)
+    if "angular_velocity" in a:
+        require_shape(path, a, "angular_velocity", (n, 3), SNAPSHOT_REMEDY)
+    require_finite(path, a, ("position", "radius", "box"), SNAPSHOT_REMEDY)
+    return a
+
+
 def read_dump(path: Union[str, Path]) -> dict:
     """Parse a single-frame LAMMPS dump written by :func:`write_dump`:
-    ``{"time", "timestep", "box" (3, 2), "columns", <column>: array}``."""
-    lines = Path(path).read_text(encoding="ascii").splitlines()
+    ``{"time", "timestep", "box" (3, 2), "columns", <column>: array}``;
+    :class:`~bladeseg.errors.DamagedFileError` naming the file (and the line)
+    when it is not one."""
+    try:
+        lines = Path(path).read_text(encoding="ascii").splitlines()
+        out = _parse_dump(path, lines)
+    except (IsADirectoryError, PermissionError) as err:
+        raise damaged_file(path, f"it cannot be read ({err.strerror or err})", SNAPSHOT_REMEDY) from None
+    except (ValueError, IndexError) as err:  # UnicodeDecodeError is a ValueError
+        raise damaged_file(path, f"it is not a LAMMPS dump bladeseg writes ({err})", SNAPSHOT_REMEDY) from None
+    if "columns" not in out or "box" not in out:
+        raise damaged_file(path, f"it has no {'ITEM: ATOMS' if 'columns' not in out else 'ITEM: BOX BOUNDS'} "
+                                 f"section (truncated?)", SNAPSHOT_REMEDY)
+    return out
+
+
+def _parse_dump(path, lines) -> dict:
     out: dict = {"time": None}
     i = 0
     n = 0
@@ -128,11 +169,78 @@ def read_dump(path: Union[str, Path]) -> dict:
             cols = line.split()[2:]
             data = np.loadtxt(lines[i + 1:i + 1 + n], ndmin=2)
             if data.shape != (n, len(cols)):
-                raise ValueError(f"{path}: atoms table has shape {data.shape}, expected ({n}, {len(cols)})")
+                raise ValueError(f"atoms table has shape {data.shape}, expected ({n}, {len(cols)})")
             out["columns"] = cols
             for k, c in enumerate(cols):
                 out[c] = data[:, k].astype(np.int64) if c in ("id", "type") else data[:, k]
             i += 1 + n
         else:
-            raise ValueError(f"{path}:{i + 1}: unexpected line {line[:40]!r}")
+            raise ValueError(f"line {i + 1}: unexpected line {line[:40]!r}")
     return out
+
+
+def read_vtk(path: Union[str, Path]) -> dict:
+    """Read back a legacy binary VTK file written by :func:`write_vtk`:
+    ``{"position" (n, 3), "radius" (n,), "kind" (n,), "velocity" (n, 3)}``;
+    :class:`~bladeseg.errors.DamagedFileError` naming the file when it is not one."""
+    try:
+        data = Path(path).read_bytes()
+    except (IsADirectoryError, PermissionError) as err:
+        raise damaged_file(path, f"it cannot be read ({err.strerror or err})", SNAPSHOT_REMEDY) from None
+    cursor = _Cursor(data)
+    try:
+        if not cursor.line().startswith("# vtk DataFile"):
+            raise ValueError("no '# vtk DataFile' header")
+        cursor.line()  # title
+        for want in ("BINARY", "DATASET POLYDATA"):
+            if cursor.line() != want:
+                raise ValueError(f"expected {want!r}")
+        n = cursor.count("POINTS", "double")
+        out = {"position": cursor.array(">f8", (n, 3))}
+        cursor.expect(f"VERTICES {n} {2 * n}")
+        cursor.array(">i4", (n, 2))
+        cursor.expect(f"POINT_DATA {n}")
+        for name, kind, shape in (("radius", ">f8", (n,)), ("kind", ">i4", (n,))):
+            cursor.expect(f"SCALARS {name} {'double' if kind == '>f8' else 'int'} 1")
+            cursor.expect("LOOKUP_TABLE default")
+            out[name] = cursor.array(kind, shape)
+        cursor.expect("VECTORS velocity double")
+        out["velocity"] = cursor.array(">f8", (n, 3))
+    except (ValueError, UnicodeDecodeError) as err:
+        raise damaged_file(path, f"it is not a VTK file bladeseg writes ({err})", SNAPSHOT_REMEDY) from None
+    return {k: v.astype(v.dtype.newbyteorder("=")) for k, v in out.items()}
+
+
+class _Cursor:
+    """Lines and binary blocks of a legacy VTK file, in order."""
+
+    def __init__(self, data: bytes):
+        self.data, self.at = data, 0
+
+    def line(self) -> str:
+        while self.data[self.at:self.at + 1] == b"\n":  # the newline after a binary block
+            self.at += 1
+        end = self.data.find(b"\n", self.at)
+        if end < 0:
+            raise ValueError(f"truncated at byte {self.at}")
+        text, self.at = self.data[self.at:end].decode("ascii"), end + 1
+        return text
+
+    def expect(self, want: str) -> None:
+        got = self.line()
+        if got != want:
+            raise ValueError(f"expected {want!r} at byte {self.at}, found {got[:40]!r}")
+
+    def count(self, word: str, suffix: str) -> int:
+        parts = self.line().split()
+        if len(parts) != 3 or parts[0] != word or parts[2] != suffix:
+            raise ValueError(f"expected '{word} <n> {suffix}'")
+        return int(parts[1])
+
+    def array(self, dtype: str, shape: tuple) -> np.ndarray:
+        size = int(np.prod(shape)) * np.dtype(dtype).itemsize
+        if self.at + size > len(self.data):
+            raise ValueError(f"truncated: {len(self.data) - self.at} bytes left for a block of {size}")
+        block = np.frombuffer(self.data, dtype=dtype, count=int(np.prod(shape)), offset=self.at).reshape(shape)
+        self.at += size
+        return block

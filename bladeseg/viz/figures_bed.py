@@ -5,13 +5,12 @@ directory (``metrics.csv``, ``fit.json``, ``profiles.npz``, ``scene.toml``).
 """
 from __future__ import annotations
 
-import json
 import math
 from typing import Optional, Sequence
 
 import numpy as np
 
-from bladeseg.errors import RunError
+from bladeseg.errors import DamagedFileError, RunError
 from bladeseg.io.profiles import read_profiles
 from bladeseg.viz.figures_base import (FigureSkipped, choose_passes, integer_ticks, new_figure, pass_colourbar,
                                        pass_colours, read_input, require_file, run_info)
@@ -86,15 +85,12 @@ def ycm_series(run_dir) -> dict:
     Y = np.array([r["segregation_index"] for r in rows], dtype=float)
     whole = (np.array([r[WHOLE_BED_COLUMN] for r in rows], dtype=float) if WHOLE_BED_COLUMN in rows[0]
              else None)
-    fit_path = info.path / "fit.json"
-    fit = None
-    if fit_path.exists():
-        try:
-            fit = json.loads(fit_path.read_text(encoding="utf-8"))
-        except ValueError:
-            fit = None
-    if fit is None or len(fit.get("N") or []) != len(rows):  # stale or missing: refit
-        from bladeseg.io.fitfile import refit
+    from bladeseg.io.fitfile import read_fit, refit
+    try:
+        fit = read_fit(info.path)
+    except DamagedFileError:
+        fit = None
+    if fit is None or len(fit["N"]) != len(rows):  # stale, damaged or missing: refit
         fit = refit(info.path, write=False)
     return {"name": info.name, "N": N, "Y": Y, "Y_whole_bed": whole, "fit": fit}
 
