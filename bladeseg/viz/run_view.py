@@ -16,10 +16,9 @@ import math
 from pathlib import Path
 from typing import Optional
 
-import numpy as np
-
 from bladeseg import analysis as A
 from bladeseg import kinds as K
+from bladeseg.io.snapshot import read_npz
 from bladeseg.space import wrap_periodic
 from bladeseg.viz.camera import fit_y_range, side_view_height
 
@@ -86,8 +85,8 @@ def reference_state(run_dir) -> Optional[dict]:
     path = Path(run_dir) / "snapshots" / "pass_0000.npz"
     if not path.exists():
         return None
-    with np.load(path) as z:
-        return {k: z[k] for k in ("position", "radius", "kind", "box") if k in z.files}
+    z = read_npz(path)  # a damaged snapshot: one line naming it
+    return {k: z[k] for k in ("position", "radius", "kind", "box")}
 
 
 def framing(position, radius, kind, box, width=DEFAULT_WIDTH, height=None, mode="side", scene=None):

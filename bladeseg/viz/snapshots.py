@@ -10,6 +10,8 @@ from typing import Optional
 
 import numpy as np
 
+from bladeseg.io.atomic import atomic_write
+from bladeseg.io.snapshot import read_npz
 from bladeseg.viz.renderer import FrameRenderer
 from bladeseg.viz.run_view import DEFAULT_WIDTH, framing, reference_state
 
@@ -60,8 +62,7 @@ def snapshot_frames(run_dir, paths=None, *, width=DEFAULT_WIDTH, height=None, mo
     renderer = None
     try:
         for path in paths:
-            with np.load(path) as z:
-                a = {k: z[k] for k in z.files}
+            a = read_npz(path)  # a damaged snapshot: one line naming it
             box = tuple(np.asarray(a["box"], dtype=np.float64).reshape(3))
             if renderer is None:
                 base = ref if ref is not None else a
@@ -114,7 +115,7 @@ def render_passes(run_dir, passes=None, *, mode="side", color_by="species", size
                              backend=backend, label=run_name(run_dir))
     for path, image in zip(chosen, images):
         target = out_dir / f"{path.stem}{suffix}.png"
-        iio.imwrite(target, image)
+        atomic_write(target, lambda f, image=image: f.write(iio.imwrite("<bytes>", image, extension=".png")))
         written.append(target)
     return written
 

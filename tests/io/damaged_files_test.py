@@ -263,3 +263,14 @@ def test_cli_reports_a_damaged_file_in_one_line(run_dir, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1, err
     assert err[0].startswith("bladeseg: error: ") and str(run_dir / "metrics.csv") in err[0]
+
+
+def test_render_of_a_damaged_snapshot_is_one_line(run_dir, snapshot_files, capsys):
+    from bladeseg.cli import main
+    files, _ = snapshot_files
+    (run_dir / "snapshots").mkdir()
+    target = run_dir / "snapshots" / "pass_0000.npz"
+    target.write_bytes(files["npz"].read_bytes()[:300])  # before: zipfile.BadZipFile from inside numpy
+    rc = main(["render", str(run_dir)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and str(target) in err[0], err
