@@ -93,6 +93,24 @@ def _tau_points(ax, xs, cases, colour, label):
                     label=(label or (GOOD_LABEL if ok else POOR_LABEL)) + (suffix if label else ""))
 
 
+def _off_scale(ax, points):
+    """Keep the good fits in view: a poor fit whose tau is beyond 1.3 x the highest good
+    ``tau + error`` (often an extrapolated plateau) is named at the top edge instead."""
+    good = [c.fit.tau + (c.fit.tau_err if math.isfinite(c.fit.tau_err) else 0.0) for _, c in points
+            if c.exponential_ok]
+    if not good:
+        return
+    top = 1.3 * max(good)
+    ax.set_ylim(0.0, top)
+    lo, hi = ax.get_xlim()
+    for x, c in points:
+        if c.fit.tau > top:
+            left = x - lo < 0.5 * (hi - lo)
+            ax.annotate(f"{c.case}: tau = {c.fit.tau:.3g} (off scale)", (x, top), textcoords="offset points",
+                        xytext=(6 if left else -6, -16), ha="left" if left else "right", fontsize="x-small",
+                        arrowprops={"arrowstyle": "->"})
+
+
 def _by_depth(collection):
     depths = {}
     for c in collection.cases:
@@ -111,6 +129,7 @@ def tau_ratio_figure(collection):
     for colour, (depth, cases) in zip(_colours(len(depths)), depths.items()):
         cases = sorted(cases, key=lambda c: c.scene.blade.height_ratio)
         _tau_points(ax, [c.scene.blade.height_ratio for c in cases], cases, colour, f"h = {depth:g} d_L")
+    _off_scale(ax, [(c.scene.blade.height_ratio, c) for cases in depths.values() for c in cases])
     ax.set_xlabel("h / h_b [-]")
     ax.set_ylabel("tau [passes]")
     ax.set_title("tau against blade height (error bars: fit standard errors)")
@@ -134,6 +153,7 @@ def tau_scaling_figure(collection):
         ax.annotate(c.case, (c.x, c.fit.tau), textcoords="offset points", xytext=(4, 4), fontsize="x-small")
     ax.set_xlim(left=0.0)
     ax.set_ylim(bottom=0.0)
+    _off_scale(ax, [(c.x, c) for c in fitted])
     ax.set_xlabel("x = sqrt(g h^5) / (v_b h_b d_mean) [-]")
     ax.set_ylabel("tau [passes]")
     ax.set_title("tau against the inertial scale")

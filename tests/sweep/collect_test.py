@@ -129,6 +129,11 @@ def test_through_origin_slope_recovers_k_and_the_poor_case_is_left_out(study):
     assert marks[GOOD_LABEL].get_markerfacecolor() != "none"
     assert sorted(marks[GOOD_LABEL].get_xdata()) == sorted(x)
     assert any(f"k = {s.slope:.3g}" in lab and f"R^2 = {s.r_squared:.3f}" in lab for lab in labels)
+    # the ramp's tau (beyond its last pass) would squash the good ones: named at the top edge instead
+    top = 1.3 * max(c.fit.tau + c.fit.tau_err for c in good)
+    assert poor.fit.tau > top and ax.get_ylim() == pytest.approx((0.0, top))
+    assert [a.get_text() for a in ax.texts if "off scale" in a.get_text()] == \
+        [f"{poor.case}: tau = {poor.fit.tau:.3g} (off scale)"]
 
 
 def test_through_origin_fit_by_hand():
