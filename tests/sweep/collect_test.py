@@ -296,3 +296,15 @@ def test_tables_as_pandas_frames(study, tmp_path):
     assert len(collection.runs_frame()) == len(collection.cases) * len(SEEDS)
     paths = write_tables(collection, tmp_path / "out")
     assert [p.name for p in paths] == ["cases.csv", "cases.md", "runs.csv"]
+
+
+def test_a_run_too_short_to_fit_is_listed_and_its_figures_skipped_with_reasons(tmp_path):
+    write_run(tmp_path / "r", case_scene("c", 2.0, 2.5, 0.4), [0.05, 0.2])
+    collection = gather([tmp_path / "r"])
+    (case,) = collection.cases
+    assert case.fit is None and "only 1 point(s) with N > 0" in case.verdict
+    assert collection.scaling is None
+    assert "| c | 2 | 2.5 | 0.4 | 1 | 1 | - | - | - | - |" in collection.markdown()
+    figures, skipped = collection_figures(collection)
+    assert list(figures) == ["ycm"]
+    assert skipped["collapse"] == skipped["tau_scaling"] == "no case could be fitted"
