@@ -8,9 +8,11 @@ what cannot work here.
   built particle arrays. A scene whose estimate exceeds the memory available
   on this machine (``MemAvailable`` of ``/proc/meminfo``, else
   ``os.sysconf``) is refused with the estimate; ``BLADESEG_ALLOW_LARGE=1``
-  in the environment lets it try anyway (the estimate leaves out Taichi's
-  own runtime, a few hundred MB, and the rows' growth past their first
-  capacity). On a GPU backend the fields live in device memory, which is not
+  in the environment lets it try anyway. The estimate leaves out Taichi's
+  runtime and compiled kernels (the resident memory of one engine grew by
+  29 MiB more than the estimate for the demo, 5 MiB more for h5.7-r2.5,
+  docs/measurements/memory-estimate.md) and the rows' growth past the
+  first rebuild. On a GPU backend the fields live in device memory, which is not
   checked; the host copies are of the same size, so the host check still
   applies.
 * Time: particle-steps per pass over the throughput measured on 2 CPU cores
@@ -26,6 +28,8 @@ import math
 import os
 from dataclasses import dataclass
 from typing import Optional
+
+from bladeseg.build import blade_layout, wall_lattice
 
 __all__ = ["MEASURED_RATES", "estimated_rate", "duration", "MAX_STEPS", "ALLOW_LARGE_ENV", "MemoryEstimate",
            "row_capacity", "memory_estimate", "available_memory", "resource_errors"]
@@ -97,20 +101,36 @@ class MemoryEstimate:
 def row_capacity(scene) -> int:
     """Neighbour slots per particle the estimate counts: the engine's own
     first guess (``Engine._estimate_capacity``: a random packing, phi = 0.64,
-    of spheres within reach of the largest, 25 % margin), but packed with the
-    smallest sphere of any kind (wall and blade spheres included, which the
-    engine's guess leaves to a margin of 8) and the rows' growth margin
-    (x 1.25 + 2, ``Engine._grow_rows``): an upper bound of the rows the
-    first rebuild ends with, not of their later growth."""
-    d_small = scene.d_min
-    if scene.has_wall:
-        d_small = min(d_small, scene.wall.diameter)
-    if scene.has_blade:
-        d_small = min(d_small, scene.blade.diameter)
-    big, small = 0.5 * scene.d_max, 0.5 * d_small
-    reach = big + small + scene.numerics.skin
+    of the smallest bed spheres within reach of the largest, 25 % margin, and
+    8 for wall and blade spheres), or, when more, the partners of a largest
+    sphere resting on the wall: that packing over the upper half of its shell
+    and the wall spheres within the engine's free-kinematic reach
+    (``R_i + R_j + (skin + kinematic_skin)/2``, the kinematic skin as the
+    engine picks it) on a disc of the lattice, with the rows' growth margin
+    (x 1.25 + 2, ``Engine._grow_rows``). The blade's spheres stand in a
+    plane too and are counted the same way when they are more. An estimate
+    of the rows after the first rebuild, not of their later growth."""
+    skin = scene.numerics.skin
+    big, small = 0.5 * scene.d_max, 0.5 * scene.d_min
+    reach = big + small + skin
     shell = (reach ** 3 - big ** 3) / small ** 3
-    return int(min(4096, max(16, math.ceil(math.ceil(0.64 * shell * 1.25) * 1.25) + 2)))
+    first = min(4096, max(16, math.ceil(0.64 * shell * 1.25 + 8)))
+    kinematic = [(0.5 * scene.wall.diameter, lambda: wall_lattice(scene).ax * wall_lattice(scene).az)
+                 ] if scene.has_wall else []
+    if scene.has_blade:
+        kinematic.append((0.5 * scene.blade.diameter, lambda: blade_layout(scene).sx * scene.blade.diameter))
+    if not kinematic:
+        return first
+    r_kin = max(r for r, _ in kinematic)
+    speed = scene.blade.speed if scene.has_blade else 0.0
+    kin_skin = min(max(skin, 100.0 * speed * scene.dt), max(skin, skin + 2.0 * max(0.0, big - r_kin)))
+    planes = []
+    for r, area in kinematic:
+        far = big + r + 0.5 * (skin + kin_skin)           # listed up to this centre distance
+        near = big + r                                    # the plane of centres, touching
+        planes.append(math.pi * max(far * far - near * near, 0.0) / area())
+    touching = 0.5 * 0.64 * shell + max(planes)
+    return int(min(4096, max(first, math.ceil(touching * 1.25) + 2)))
 
 
 def memory_estimate(scene, counts) -> MemoryEstimate:

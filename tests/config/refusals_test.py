@@ -105,16 +105,16 @@ def test_a_huge_headroom_is_refused_naming_it(monkeypatch):
 
 
 def test_the_memory_estimate_follows_the_engine_fields():
-    """The estimate's rows are at least those the engine ends its first
-    rebuild with (the smallest sphere of any kind around the largest, with
-    the growth margin), and its Taichi fields add up the dtypes of
-    bladeseg.engine.fields."""
+    """The estimate's rows are at least those the tiny engine ends its first
+    rebuild with (grown past the engine's first guess by the wall spheres
+    under a large sphere) and within the growth margin of them, and its
+    Taichi fields add up the dtypes of bladeseg.engine.fields."""
     from bladeseg.sim.settle import make_engine
     scene = tiny_scene()
     engine = make_engine(scene)
     est = R.memory_estimate(scene, S.estimate_counts(scene))
     assert est.particles == engine.n
-    assert engine.rows.capacity <= est.capacity <= 2 * engine.rows.capacity
+    assert engine.rows.capacity <= est.capacity <= 1.25 * engine.rows.capacity
     # the rows' fields as allocated: i32 index, old tag, reverse slot; f64 pair force, torque, history, old history
     slot = 3 * 4 + 4 * 3 * 8
     assert est.rows == engine.n * (40 + est.capacity * slot)
