@@ -69,6 +69,8 @@ def estimated_rate(n_particles: int) -> float:
 
 def duration(seconds: float) -> str:
     """A duration in the largest unit that keeps it readable."""
+    if seconds < 10:
+        return f"{seconds:.2g} s"
     if seconds < 90:
         return f"{seconds:.0f} s"
     if seconds < 5400:

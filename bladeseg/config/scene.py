@@ -13,6 +13,7 @@ from typing import Iterable, Mapping, Union
 from bladeseg.build import bed_grid, estimate_cost, estimate_counts
 from bladeseg.build.layout import round_half_up
 from bladeseg.config.checks import consistency_errors, error_text, field_errors
+from bladeseg.config.resources import duration, estimated_rate, memory_estimate
 from bladeseg.config.tomlio import (overridden_dict, parse_toml, read_toml_file, scene_from_dict, scene_to_dict,
                                     scene_toml_text)
 from bladeseg.config.params import Check, param, section
@@ -320,10 +321,14 @@ class Scene:
         return Scene.from_dict(overridden_dict(self, assignments))
 
     def summary(self) -> str:
-        """One line: geometry, counts, time step and cost."""
+        """One line: geometry, counts, time step and cost (memory and time per
+        pass estimated before anything is allocated, :mod:`bladeseg.config.resources`)."""
         c = estimate_counts(self)
+        cost = estimate_cost(self)
+        memory = memory_estimate(self, c).total / 2 ** 30
         return (f"{self.name}: h={self.h * 1e3:.1f} mm (h/d_L={self.bed.depth_over_dL:g}), "
                 f"h/h_b={self.blade.height_ratio:g}, L_x={self.L_x * 1e3:.1f} mm, L_z={self.L_z * 1e3:.1f} mm; "
                 f"{c.large} large + {c.small} small + {c.wall} wall + {c.blade} blade = {c.total}; "
                 f"dt={self.dt:.3g} s, {self.steps_per_pass} steps/pass, "
-                f"{estimate_cost(self):.3g} particle-steps/pass")
+                f"{cost:.3g} particle-steps/pass; about {memory:.2g} GiB and "
+                f"{duration(cost / estimated_rate(c.total))} per pass at the rate measured on 2 CPU cores")
