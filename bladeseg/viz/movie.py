@@ -11,6 +11,13 @@ Frames may be image arrays (H, W, 3|4, uint8 or floats in [0, 1]) or image
 file paths, in any mix, and are streamed: an MP4 of any length is written
 without holding the frames in memory (GIFs are assembled in memory by Pillow,
 one palette byte per pixel, so keep them short).
+
+A movie is written to a temporary file beside its target and renamed over it
+only when complete (:func:`bladeseg.io.atomic.replacing`): a frame that
+cannot be read, a full disk or a kill leave the movie that was there as it
+was. An unreadable frame stops the movie with one line naming the frame (it
+is not skipped: a movie silently shorter than its frames would pass for a
+whole one).
 """
 from __future__ import annotations
 
@@ -21,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bladeseg.errors import RunError
+from bladeseg.io.atomic import replacing
 from bladeseg.sim.triggers import Never
 from bladeseg.sim.writer import Writer
 from bladeseg.viz.frames import FRAME_PATTERN, FRAMES_DIR
@@ -28,7 +37,7 @@ from bladeseg.viz.run_view import DEFAULT_WIDTH
 from bladeseg.viz.snapshots import run_name, snapshot_frames, snapshot_paths
 
 __all__ = ["MP4_SUFFIXES", "GIF_SUFFIXES", "frames_from_dir", "even_size", "write_movie", "run_frame_paths",
-           "write_run_movie", "MovieWriter"]
+           "write_run_movie", "MovieWriter", "UnreadableFrame"]
 
 MP4_SUFFIXES = (".mp4", ".m4v", ".mov", ".mkv")
 GIF_SUFFIXES = (".gif",)
@@ -56,10 +65,21 @@ def even_size(width, height) -> tuple:
     return width - width % 2, height - height % 2
 
 
+class UnreadableFrame(RunError):
+    """A frame file that cannot be read as an image (the message names it)."""
+
+
+def _read_frame(path) -> np.ndarray:
+    import imageio.v3 as iio
+    try:
+        return iio.imread(path)
+    except Exception as err:  # imageio and Pillow raise many types for one cause: a damaged file
+        raise UnreadableFrame(f"frame {path} cannot be read ({type(err).__name__}: {err})") from None
+
+
 def _as_rgb8(frame) -> np.ndarray:
     if isinstance(frame, (str, os.PathLike)):
-        import imageio.v3 as iio
-        frame = iio.imread(frame)
+        frame = _read_frame(frame)
     image = np.asarray(frame)
     if image.dtype != np.uint8:
         if np.issubdtype(image.dtype, np.floating):
@@ -116,19 +136,27 @@ def write_movie(frames, path, fps=20, size=None, quality=8, loop=0) -> int:
 
     iterator = iter(frames)
     try:
-        first = _fit(_as_rgb8(next(iterator)), target, is_video)
-    except StopIteration:
-        raise ValueError("no frames to write") from None
-    target = (first.shape[1], first.shape[0])
+        try:
+            first = _fit(_as_rgb8(next(iterator)), target, is_video)
+        except StopIteration:
+            raise ValueError("no frames to write") from None
+        target = (first.shape[1], first.shape[0])
 
-    def fitted():
-        yield first
-        for frame in iterator:
-            yield _fit(_as_rgb8(frame), target, is_video)
+        def fitted():
+            yield first
+            for frame in iterator:
+                yield _fit(_as_rgb8(frame), target, is_video)
 
-    if is_video:
-        return _write_h264(fitted(), path, fps, quality)
-    return _write_gif(fitted(), path, fps, loop)
+        with replacing(path, keep_suffix=True) as tmp:  # the suffix tells ffmpeg the container
+            if is_video:
+                count = _write_h264(fitted(), tmp, fps, quality)
+            else:
+                count = _write_gif(fitted(), tmp, fps, loop)
+    except UnreadableFrame as err:
+        kept = "the one there is kept" if path.exists() else "none is written"
+        raise UnreadableFrame(f"{err}; {path} is not written ({kept}): write that frame again, or remove "
+                              f"it to leave it out of the movie") from None
+    return count
 
 
 def _write_h264(frames, path, fps, quality) -> int:
@@ -226,7 +254,11 @@ class MovieWriter(Writer):
         if interrupted or not getattr(run, "make_movie", True) or not run_frame_paths(run.out_dir):
             return
         t0 = time.perf_counter()
-        result = write_run_movie(run.out_dir, fps=self.fps, source="frames", gif=self.gif)
+        try:
+            result = write_run_movie(run.out_dir, fps=self.fps, source="frames", gif=self.gif)
+        except UnreadableFrame as err:  # a movie must not fail a finished run
+            run.log(f"movie: not written: {err}; then 'bladeseg movie {run.out_dir}'")
+            return
         run.log(f"movie: {result['paths'][0].name} from {result['frames']} frames at "
                 f"{self.fps} fps ({time.perf_counter() - t0:.1f} s)")
 

@@ -16,6 +16,7 @@ def plot_ycm(rows: Sequence[dict], fit: dict, path: Union[str, Path]) -> Path:
     N = [r["pass"] for r in rows]
     Y = [r["segregation_index"] for r in rows]
     whole = [r[WHOLE_BED_COLUMN] for r in rows] if rows and WHOLE_BED_COLUMN in rows[0] else None
+    from bladeseg.io.atomic import atomic_write
     path = Path(path)
-    ycm_figure(N, Y, fit, whole).savefig(path, dpi=120)
-    return path
+    figure = ycm_figure(N, Y, fit, whole)
+    return atomic_write(path, lambda f: figure.savefig(f, format="png", dpi=120))
