@@ -134,3 +134,25 @@ def test_an_unavailable_backend_gives_one_line_naming_the_available_ones(tmp_pat
     assert lines[0].startswith(f"bladeseg: error: numerics.arch = '{arch}'")
     assert "backends available here: cpu" in lines[0]
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("argv,names", [
+    (["--set", f"seed={2 ** 64}"], "seed must be an integer"),
+    (["--set", "bed.large_fraction=1"], "bed.large_fraction"),
+    (["--set", "contact.contact_time=4e-9"], "contact.contact_time"),
+])
+def test_cli_refusals_are_one_line_naming_the_key(tmp_path, capsys, argv, names):
+    from bladeseg.cli import main
+    rc = main(["run", "--preset", "tiny", "--out", str(tmp_path / "run"), *argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith("bladeseg: error: ") and names in err[0], err
+    assert not (tmp_path / "run").exists()
+
+
+def test_cli_refuses_an_empty_scene_file_naming_it(tmp_path, capsys):
+    from bladeseg.cli import main
+    scene = tmp_path / "empty.toml"
+    scene.write_text("")
+    rc = main(["run", str(scene), "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and str(scene) in err[0] and "holds no keys" in err[0], err
