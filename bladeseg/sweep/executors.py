@@ -84,7 +84,8 @@ class LocalExecutor(Executor):
                     result = fut.result()
                 except Exception as err:  # a bug or an OS error starting the child
                     result = {"id": spec["id"], "state": "failed", "error": f"{type(err).__name__}: {err}"}
-                finished(result)
+                with lock:  # started() runs in the pool's threads: one status writer at a time
+                    finished(result)
         except KeyboardInterrupt:
             # Ctrl-C: queued tasks never start; running children checkpoint and exit (130)
             for fut in futures:
@@ -99,7 +100,9 @@ class LocalExecutor(Executor):
                 if fut.cancelled():
                     continue
                 try:
-                    finished(fut.result())
+                    result = fut.result()
+                    with lock:
+                        finished(result)
                 except Exception:
                     pass
             raise
