@@ -105,7 +105,10 @@ def run_task(spec: dict, on_start: Optional[Callable] = None) -> dict:
     with open(log, "a", encoding="utf-8") as f:
         f.write(f"\n# {time.strftime('%Y-%m-%d %H:%M:%S')} on {result['host']}: {' '.join(cmd)}\n")
         f.flush()
+        # its own session: a terminal's Ctrl-C reaches only the driver, which forwards exactly one
+        # (a second one would abort the run inside a step instead of checkpointing it)
         child = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
+                                 start_new_session=True,
                                  preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
         if on_start is not None:
             on_start(child)
