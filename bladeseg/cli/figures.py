@@ -47,11 +47,13 @@ def run(args) -> int:
             run_info(d)
         except RunError as err:
             raise UsageError(one_line(err)) from None
-    for d in run_dirs:
-        report = write_run_figures(d, formats, args.only)
-        print(f"{d}: {len(report.figures)} figures, {len(report.paths)} files")
-        for line in report.lines():
-            print(f"  {line}")
+    from bladeseg.io.lock import holding
+    with holding(*run_dirs):  # every lock first: a run being written is refused before anything is drawn
+        for d in run_dirs:
+            report = write_run_figures(d, formats, args.only)
+            print(f"{d}: {len(report.figures)} figures, {len(report.paths)} files")
+            for line in report.lines():
+                print(f"  {line}")
     if len(run_dirs) > 1:
         if args.compare_dir is not None and not Path(args.compare_dir).is_dir():
             raise UsageError(f"--compare-dir {args.compare_dir} is not a directory")

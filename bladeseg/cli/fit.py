@@ -21,9 +21,11 @@ def run(args) -> int:
     run_dir = Path(args.run_dir)
     if not (run_dir / "metrics.csv").exists():
         raise UsageError(f"{run_dir} has no metrics.csv (not a bladeseg run directory?)")
-    fit = refit(run_dir)
+    from bladeseg.io.lock import holding
     plot = run_dir / "ycm.png"
-    plot_ycm(read_metrics(run_dir), fit, plot)
+    with holding(run_dir):  # a run writing fit.json meanwhile would race this one
+        fit = refit(run_dir)
+        plot_ycm(read_metrics(run_dir), fit, plot)
     print(fit.get("verdict", "n/a"))
     print(f"wrote {run_dir / 'fit.json'} and {plot}")
     return 0

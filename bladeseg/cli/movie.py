@@ -44,9 +44,11 @@ def run(args) -> int:
         size = parse_size(args.size)
         if size[1] is None:
             raise UsageError("--size wants WIDTHxHEIGHT for a movie")
+    from bladeseg.io.lock import holding_for
     try:
-        result = write_run_movie(run_dir, args.out, fps=args.fps, size=size, source=args.source, gif=args.gif,
-                                 mode=args.mode, color_by=args.color_by, backend=args.backend)
+        with holding_for(run_dir, args.out):  # no other process writes the run directory meanwhile
+            result = write_run_movie(run_dir, args.out, fps=args.fps, size=size, source=args.source,
+                                     gif=args.gif, mode=args.mode, color_by=args.color_by, backend=args.backend)
     except (FileNotFoundError, ValueError, KeyError) as err:
         raise UsageError(one_line(err.args[0] if isinstance(err, KeyError) and err.args else err)) from None
     names = " and ".join(str(p) for p in result["paths"])

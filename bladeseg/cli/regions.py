@@ -45,15 +45,19 @@ def register(subparsers):
 
 
 def run(args) -> int:
+    import contextlib
+    from bladeseg.io.lock import holding
     run_dir = Path(args.run_dir)
-    report = compare_rules(run_dir)
-    print(format_report(report))
-    if args.json:
-        from bladeseg.io.atomic import atomic_text
-        from bladeseg.io.jsonsafe import clean_json, json_default
-        path = atomic_text(run_dir / REGIONS_FILE, json.dumps(clean_json(report), indent=2, allow_nan=False,
-                                                              default=json_default) + "\n")
-        print(f"wrote {path}")
+    # --json writes into the run directory: hold its lock from the start (refused before any work)
+    with holding(run_dir) if args.json else contextlib.nullcontext():
+        report = compare_rules(run_dir)
+        print(format_report(report))
+        if args.json:
+            from bladeseg.io.atomic import atomic_text
+            from bladeseg.io.jsonsafe import clean_json, json_default
+            path = atomic_text(run_dir / REGIONS_FILE, json.dumps(clean_json(report), indent=2, allow_nan=False,
+                                                                  default=json_default) + "\n")
+            print(f"wrote {path}")
     return 0
 
 

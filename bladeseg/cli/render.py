@@ -49,9 +49,11 @@ def run(args) -> int:
     from bladeseg.viz.snapshots import render_passes
     run_dir = run_dir_arg(args.run_dir)
     size = parse_size(args.size) if args.size else None
+    from bladeseg.io.lock import holding_for
     try:
-        written = render_passes(run_dir, args.passes, mode=args.mode, color_by=args.color_by, size=size,
-                                backend=args.backend, out_dir=args.out)
+        with holding_for(run_dir, args.out):  # no other process writes the run directory meanwhile
+            written = render_passes(run_dir, args.passes, mode=args.mode, color_by=args.color_by, size=size,
+                                    backend=args.backend, out_dir=args.out)
     except (FileNotFoundError, ValueError, KeyError) as err:
         raise UsageError(one_line(err.args[0] if isinstance(err, KeyError) and err.args else err)) from None
     print(f"wrote {len(written)} frame{'s' if len(written) != 1 else ''} into {written[0].parent}")

@@ -1,0 +1,98 @@
+"""The run directory's writer lock: a second writer is refused with one line
+naming the holder; a dead holder blocks nobody; the commands that write a run
+directory take it."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from bladeseg import cli
+from bladeseg.errors import RunError
+from bladeseg.io.lock import LOCK_FILE, RunLock, holding, holding_for, lock_run_dir
+
+from support import fake_run_dir
+
+HOLDER = textwrap.dedent("""
+    import sys, time
+    from bladeseg.io.lock import lock_run_dir, set_command
+    set_command("bladeseg resume")
+    lock = lock_run_dir(sys.argv[1])
+    print("held", flush=True)
+    time.sleep(60)
+""")
+
+
+def start_holder(run_dir):
+    proc = subprocess.Popen([sys.executable, "-c", HOLDER, str(run_dir)], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "held"
+    return proc
+
+
+def test_a_second_writer_is_refused_with_the_holder_and_admitted_after_release(tmp_path):
+    first = lock_run_dir(tmp_path / "run", create=True)
+    holder = json.loads((tmp_path / "run" / LOCK_FILE).read_text())
+    assert holder["pid"] == os.getpid() and {"host", "command", "started"} <= set(holder)
+    with pytest.raises(RunError) as info:
+        RunLock(tmp_path / "run").acquire()  # flock belongs to the open file: refused in-process too
+    message = str(info.value)
+    assert message.startswith(f"{tmp_path / 'run'} is being written by pid {os.getpid()} (")
+    assert message.endswith("wait for it or stop it") and "\n" not in message
+    first.release()
+    again = lock_run_dir(tmp_path / "run")
+    assert again.held
+    again.release()
+
+
+def test_another_process_holding_the_lock_is_named_and_its_death_frees_it(tmp_path):
+    proc = start_holder(tmp_path)
+    try:
+        with pytest.raises(RunError, match=rf"being written by pid {proc.pid} \(bladeseg resume, started "):
+            lock_run_dir(tmp_path)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    # the lock file of the killed holder is still there, with its description: it blocks nobody
+    assert json.loads((tmp_path / LOCK_FILE).read_text())["pid"] == proc.pid
+    with holding(tmp_path) as locks:
+        assert locks[0].held and json.loads((tmp_path / LOCK_FILE).read_text())["pid"] == os.getpid()
+
+
+def test_holding_takes_every_lock_or_none(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    taken = lock_run_dir(b, create=True)
+    with pytest.raises(RunError, match="being written"):
+        with holding(a, b):
+            pass
+    taken.release()
+    with holding(a):  # a was released when b was refused
+        pass
+    with holding(tmp_path / "missing") as locks:
+        assert not locks[0].held and not (tmp_path / "missing").exists()  # nothing made, nothing to lock
+    with holding_for(a, tmp_path / "elsewhere.mp4") as locks:
+        assert locks == []  # output outside the run directory: nothing to lock
+        with holding_for(a, a / "movie.mp4") as inner:
+            assert inner[0].held
+
+
+@pytest.mark.parametrize("argv", [["fit", "{d}"], ["figures", "{d}"], ["regions", "{d}", "--json"],
+                                  ["movie", "{d}", "--from", "frames"]])
+def test_writing_commands_refuse_a_run_directory_being_written(tmp_path, capsys, argv):
+    fake_run_dir(tmp_path, passes=3, flow=False)
+    before = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir() if p.is_file()}
+    (tmp_path / "frames").mkdir()
+    holder = lock_run_dir(tmp_path)
+    try:
+        assert cli.main([a.format(d=tmp_path) for a in argv]) == 2
+    finally:
+        holder.release()
+    err = capsys.readouterr().err
+    assert err.startswith(f"bladeseg: error: {tmp_path} is being written by pid {os.getpid()}"), err
+    assert len(err.strip().splitlines()) == 1
+    after = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir() if p.is_file() and p.name != LOCK_FILE}
+    assert after == {k: v for k, v in before.items() if k != LOCK_FILE}  # nothing was written
+    assert not (tmp_path / "figures").exists() and not (tmp_path / "regions.json").exists()
