@@ -55,8 +55,10 @@ class CapacityError(SimulationError):
 
 
 class RunInterrupted(KeyboardInterrupt):
-    """Raised by :meth:`bladeseg.sim.run.Run.run` after Ctrl-C, once the checkpoint is written."""
+    """Raised by :meth:`bladeseg.sim.run.Run.run` after Ctrl-C (or SIGTERM, SIGHUP: ``signum``),
+    once the checkpoint is written."""
 
-    def __init__(self, message: str, checkpointed: bool = True):
+    def __init__(self, message: str, checkpointed: bool = True, signum: int = 2):
         super().__init__(message)
         self.checkpointed = checkpointed
+        self.signum = int(signum)  # the command line exits with 128 + signum (2: SIGINT)

@@ -34,6 +34,7 @@ checkpoint.
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 from typing import Optional, Sequence
 
@@ -59,24 +60,44 @@ def build_parser() -> ArgumentParser:
     return ap
 
 
+EXIT_BROKEN_PIPE = 141
+"""128 + SIGPIPE: what a shell reports for a command whose reader went away (``| head``)."""
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    from bladeseg.io.lock import set_command
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and not argv[0].startswith("-"):
+        set_command(f"bladeseg {argv[0]}")  # names this process in the run-directory locks it takes
     try:
-        return dispatch(argv)
+        code = dispatch(argv)
+        sys.stdout.flush()  # inside the try: a reader gone away is seen here, not at exit
+        return code
+    except BrokenPipeError:
+        # the reader closed the pipe (bladeseg presets | head): stop quietly; later writes
+        # (the interpreter's last flush included) go nowhere
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return EXIT_BROKEN_PIPE
     except UsageError as err:
         print(f"bladeseg: error: {one_line(err)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt as err:
+        # Ctrl-C, SIGTERM or SIGHUP (after the checkpoint): 128 + the signal's number
         msg = str(err) or "interrupted"
         print(f"bladeseg: {one_line(msg)}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return 128 + int(getattr(err, "signum", EXIT_INTERRUPTED - 128))
     except SimulationError as err:
         # the simulation failed; the run directory keeps its last checkpoint
         print(f"bladeseg: simulation failed: {one_line(err)}", file=sys.stderr)
         return EXIT_FAILED
-    except (ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as err:
-        # scene validation, unknown keys and presets, run-directory problems
-        print(f"bladeseg: error: {one_line(err)}", file=sys.stderr)
+    except (ValueError, OSError) as err:
+        # scene validation, unknown keys and presets, run-directory problems; a file that
+        # cannot be read or written (a full disk, no permission) with its name
+        text = f"{err.strerror}: {err.filename}" if isinstance(err, OSError) and err.strerror and err.filename \
+            else str(err)
+        print(f"bladeseg: error: {one_line(text)}", file=sys.stderr)
         return EXIT_USAGE
 
 

@@ -107,9 +107,17 @@ def run(args) -> int:
     progress = False if args.no_progress else None
     run = Run.create(scene, args.out, use_cache=not args.no_cache, overwrite=args.overwrite,
                      progress=progress, frames=frame_options(args))
-    run.make_movie = not args.no_movie
-    run.run()
-    print(f"run directory: {run.out_dir}")
+    return drive(run, args)
+
+
+def drive(run, args) -> int:
+    """Run to the end; the engine is freed and the run directory's lock released however it ends."""
+    try:
+        run.make_movie = not args.no_movie
+        run.run()
+        print(f"run directory: {run.out_dir}")
+    finally:
+        run.close()
     return 0
 
 
@@ -126,7 +134,4 @@ def resume(args) -> int:
     start_runtime(scene.numerics)
     run = Run.resume(args.run_dir, passes=args.passes, numerics=numerics or None,
                      progress=False if args.no_progress else None, frames=frame_options(args))
-    run.make_movie = not args.no_movie
-    run.run()
-    print(f"run directory: {run.out_dir}")
-    return 0
+    return drive(run, args)

@@ -80,10 +80,19 @@ class RunLog:
     def __init__(self, run_dir, display: Display):
         self.path = Path(run_dir) / LOG_FILE
         self.display = display
+        self.failed: Optional[OSError] = None
 
     def __call__(self, message: str):
         stamp = datetime.now().strftime("%Y-%m-%d %H:%M:%S")
-        with open(self.path, "a", encoding="utf-8") as f:
-            f.write(f"{stamp} {message}\n")
+        try:
+            with open(self.path, "a", encoding="utf-8") as f:
+                f.write(f"{stamp} {message}\n")
+        except OSError as err:
+            # a log line is not worth a run (a full disk stops the run at its next real write):
+            # say it once, keep showing the lines
+            if self.failed is None:
+                print(f"bladeseg: warning: cannot append to {self.path} ({err.strerror or err}); "
+                      f"log lines are only shown", file=sys.stderr)
+            self.failed = err
         self.display.print(message)
         self.display.last_line = time.monotonic()

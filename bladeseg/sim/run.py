@@ -31,14 +31,20 @@ keep every writer's state and schedule, and a resume rolls every writer back
 to the checkpoint, so the continued run is bit-for-bit the uninterrupted one
 on the same backend, precision and thread count. Which writer owns which file,
 and when it fires: ``docs/run-directory.md``. Ctrl-C checkpoints between
-chunks and raises :class:`~bladeseg.errors.RunInterrupted`.
+chunks and raises :class:`~bladeseg.errors.RunInterrupted`; SIGTERM and
+SIGHUP do the same (:mod:`bladeseg.sim.stopping`). A write that fails (a full
+disk) ends the run with :class:`~bladeseg.errors.RunError` naming the file;
+the last checkpoint stays as it was and no temporary file is left.
+
+A run holds its directory's lock (:mod:`bladeseg.io.lock`) from
+:meth:`Run.create` or :meth:`Run.resume` until :meth:`Run.close` (or the
+process's end): no other process writes it meanwhile.
 
 This module imports Taichi only when an engine is needed.
 """
 from __future__ import annotations
 
 import signal
-import threading
 import time
 from datetime import datetime
 from pathlib import Path
@@ -58,6 +64,7 @@ from bladeseg.sim.measure import CONCENTRATION_BIN, DEPTH_TOLERANCE, measure_rec
 from bladeseg.sim.outputs import SNAPSHOTS_DIR, refit
 from bladeseg.sim.frame_schedule import RunFrames
 from bladeseg.sim.start import create_run, default_out_dir, resume_run
+from bladeseg.sim.stopping import StopSignals, signal_name, write_failed
 from bladeseg.sim.triggers import Moment
 from bladeseg.sim.writer import Writer
 
@@ -73,7 +80,7 @@ checkpoints are handled between chunks. Chunking does not change the trajectory.
 
 
 class StopRequested(Exception):
-    """Ctrl-C seen between chunks: the loop unwinds and checkpoints."""
+    """Ctrl-C (SIGTERM, SIGHUP) seen between chunks: the loop unwinds and checkpoints."""
 
 
 class Run(RunTables, RunFrames):
@@ -117,7 +124,9 @@ class Run(RunTables, RunFrames):
         self.n_particles = int(engine.n)
         self.make_movie = True
         self.target: Optional[int] = None
-        self._sigint = False
+        self.lock = None  # the run directory's lock (bladeseg.io.lock.RunLock), set by create/resume
+        self.checkpoint_pass = int(passes_done)  # passes recorded in checkpoint.npz as it is on disk
+        self._stop = StopSignals()
         self._in_step = False
         self._chunk = 16
 
@@ -168,12 +177,18 @@ class Run(RunTables, RunFrames):
         return {k: np.array(v) for k, v in self.writer("profiles").series.arrays().items()}
 
     def close(self):
-        """Free the engine's Taichi fields and the writers' resources."""
-        for w in self.writers:
-            w.close()
-        if self.engine is not None:
-            self.engine.close()
-            self.engine = None
+        """Free the engine's Taichi fields and the writers' resources; release
+        the run directory's lock."""
+        try:
+            for w in self.writers:
+                w.close()
+            if self.engine is not None:
+                self.engine.close()
+                self.engine = None
+        finally:
+            if self.lock is not None:
+                self.lock.release()
+                self.lock = None
 
     def finish_outputs(self, movie: Optional[bool] = None):
         """End-of-run outputs (``ycm.png``; ``movie.mp4`` when the run has frames,
@@ -229,7 +244,10 @@ class Run(RunTables, RunFrames):
         """Write every output whose trigger fires at ``moment``."""
         for w in list(self.writers):
             if w.trigger(moment):
-                w.write(self, moment, record)
+                try:
+                    w.write(self, moment, record)
+                except OSError as err:
+                    raise write_failed(err, w.name, self) from None
                 w.trigger.fired(moment)
 
     def record(self, n: int, wall_seconds: float, steps: int) -> dict:
@@ -252,17 +270,16 @@ class Run(RunTables, RunFrames):
             "writers": {w.name: {"state": w.state(), "trigger": w.trigger.state()} for w in self.writers},
             "rng": None, "written": datetime.now().isoformat(timespec="seconds"),
         }
-        write_checkpoint(self.out_dir / CHECKPOINT_FILE, self.engine.state_dict(), meta)
+        try:
+            write_checkpoint(self.out_dir / CHECKPOINT_FILE, self.engine.state_dict(), meta)
+        except OSError as err:  # the checkpoint before this one is untouched (atomic write)
+            raise write_failed(err, "checkpoint", self) from None
+        self.checkpoint_pass = self.passes_done
         checkpoints = self.writer("checkpoint")
         if checkpoints is not None:
             checkpoints.written()
 
     # ------------------------------------------------------------------ driving
-    def _on_sigint(self, signum, frame):
-        if self._sigint:
-            raise KeyboardInterrupt  # second Ctrl-C: abort now
-        self._sigint = True
-
     def _chunk_length(self, end_step: int) -> int:
         e = self.engine
         n = min(end_step - e.step_count, self._chunk)
@@ -293,26 +310,24 @@ class Run(RunTables, RunFrames):
                 e.step_count - self.blade_start_step if total_steps > 0 else 0,
                 f"t = {e.time:.4f} s  {rate:.3g} particle-steps/s",
                 f"pass {pass_number}/{target}", heartbeat=self.log)
-            if self._sigint:
+            if self._stop.requested:
                 raise StopRequested()
             self.fire(self.moment("step"))
 
     def run(self, passes: Optional[int] = None) -> "Run":
         """Drive the blade until ``passes`` passes are recorded (default
-        ``scene.run.passes``). Ctrl-C checkpoints and raises :class:`RunInterrupted`."""
+        ``scene.run.passes``). Ctrl-C, SIGTERM and SIGHUP checkpoint and raise
+        :class:`RunInterrupted` (its ``signum`` says which)."""
         target = self.scene.run.passes if passes is None else int(passes)
         if target < self.passes_done:
             raise RunError(f"the run has {self.passes_done} passes already")
         self.target = target
-        use_signal = threading.current_thread() is threading.main_thread()
-        previous = signal.signal(signal.SIGINT, self._on_sigint) if use_signal else None
-        self._sigint = False
         self.interrupted = False
         checkpoints = self.writer("checkpoint")
         if checkpoints is not None:
             checkpoints.written()
         try:
-            with self.display:
+            with self._stop, self.display:
                 total = self.pass_end_step(target) - self.blade_start_step
                 self.display.start_passes(total, self.engine.step_count - self.blade_start_step)
                 self.fire(self.moment("start"))
@@ -322,35 +337,41 @@ class Run(RunTables, RunFrames):
                     wall, steps = self.pass_wall, self.pass_steps_timed
                     self.pass_wall, self.pass_steps_timed = 0.0, 0
                     self.record(n, wall, steps)
-                    if self._sigint:
+                    if self._stop.requested:
                         raise StopRequested()
                 self.checkpoint()
         except (StopRequested, KeyboardInterrupt) as exc:
             self._interrupted(exc)
-        finally:
-            if use_signal:
-                signal.signal(signal.SIGINT, previous)
-        self.finish_outputs()
+        try:
+            self.finish_outputs()
+        except OSError as err:
+            raise write_failed(err, "end-of-run outputs", self) from None
         fit = self.last_fit or {}
         self.log(f"done: {self.passes_done} passes; fit: {fit.get('verdict', 'n/a')}")
         return self
 
     def _interrupted(self, exc):
         self.interrupted = True
-        self.finish_outputs(movie=False)
-        if self._in_step:
-            # A second Ctrl-C inside a step: the state may be half-updated.
-            self._in_step = False
-            msg = (f"aborted inside a step; the last checkpoint is kept (resume with "
-                   f"'bladeseg resume {self.out_dir}')")
+        signum = self._stop.signum or signal.SIGINT
+        by = "" if signum == signal.SIGINT else f" by {signal_name(signum)}"
+        with StopSignals():  # a further signal while the checkpoint is written is noted, not obeyed
+            try:
+                self.finish_outputs(movie=False)
+            except OSError as err:
+                raise write_failed(err, "end-of-run outputs", self) from None
+            if self._in_step:
+                # A second signal inside a step: the state may be half-updated.
+                self._in_step = False
+                msg = (f"aborted{by} inside a step; the last checkpoint is kept (resume with "
+                       f"'bladeseg resume {self.out_dir}')")
+                self.log(msg)
+                raise RunInterrupted(msg, checkpointed=False, signum=signum) from None
+            self.checkpoint()
+            extra = self.engine.step_count - self.pass_end_step(self.passes_done)
+            msg = (f"interrupted{by} at pass {self.passes_done} (+{extra} steps), t = {self.engine.time:.6g} s; "
+                   f"checkpoint written; continue with 'bladeseg resume {self.out_dir}'")
             self.log(msg)
-            raise RunInterrupted(msg, checkpointed=False) from None
-        self.checkpoint()
-        msg = (f"interrupted at pass {self.passes_done} (+{self.engine.step_count - self.pass_end_step(self.passes_done)} "
-               f"steps), t = {self.engine.time:.6g} s; checkpoint written; continue with "
-               f"'bladeseg resume {self.out_dir}'")
-        self.log(msg)
-        raise RunInterrupted(msg) from (None if isinstance(exc, StopRequested) else exc)
+        raise RunInterrupted(msg, signum=signum) from (None if isinstance(exc, StopRequested) else exc)
 
 
 def run_scene(scene_or_preset, out_dir=None,
