@@ -44,12 +44,12 @@ from typing import Optional, Sequence, Union
 import numpy as np
 
 from bladeseg.errors import RunError
-from bladeseg.io.atomic import atomic_savez, atomic_text
+from bladeseg.io.atomic import atomic_savez, atomic_text, remove_temporaries
 
 __all__ = ["FLOW_DIR", "SCALARS", "VELOCITY_FIELD", "MEAN_SPEED", "DISPLACEMENT", "BUMP_NPZ", "BUMP_CSV",
            "LAYER_NPZ", "LAYER_CSV", "MEAN_SPEED_COLUMNS", "DISPLACEMENT_COLUMNS", "BUMP_COLUMNS",
            "LAYER_COLUMNS", "trajectory_name", "trajectory_pass", "flow_dir", "write_npz", "write_csv",
-           "read_csv_rows", "load_npz", "clear_flow", "read_velocity_field", "read_trajectories", "read_bump", "read_layer",
+           "read_csv_rows", "load_npz", "is_flow_file", "clear_flow", "read_velocity_field", "read_trajectories", "read_bump", "read_layer",
            "read_mean_speed", "read_displacement"]
 
 FLOW_DIR = "flow"
@@ -142,14 +142,23 @@ def read_csv_rows(path: Union[str, Path]) -> list:
 
 # --------------------------------------------------------------------------- reading
 
+def is_flow_file(name: str) -> bool:
+    """Whether ``name`` is one of the files the flow recorders write (their names only:
+    files of other origin in ``flow/`` are never removed)."""
+    return name in (VELOCITY_FIELD, MEAN_SPEED, DISPLACEMENT, BUMP_NPZ, BUMP_CSV, LAYER_NPZ, LAYER_CSV) or \
+        trajectory_pass(name) is not None
+
+
 def clear_flow(run_dir) -> int:
     """Remove the flow files of an earlier run (a run started afresh); returns how many."""
     d = flow_dir(run_dir)
     removed = 0
     if d.is_dir():
-        for f in list(d.glob("*.npz")) + list(d.glob("*.csv")) + list(d.glob(".*.tmp")):
-            f.unlink()
-            removed += 1
+        for f in sorted(d.iterdir()):
+            if f.is_file() and is_flow_file(f.name):
+                f.unlink()
+                removed += 1
+        removed += len(remove_temporaries(d, is_flow_file))
     return removed
 
 

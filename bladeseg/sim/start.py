@@ -9,27 +9,26 @@ dropped), and restores every writer's state and trigger schedule.
 """
 from __future__ import annotations
 
-import json
+import signal
 import time
 from pathlib import Path
 
 from bladeseg import config as S
 from bladeseg.errors import RunError, RunInterrupted
-from bladeseg.io.checkpoint import CHECKPOINT_FILE, read_checkpoint
-from bladeseg.io.flow import clear_flow
+from bladeseg.io.atomic import atomic_text
+from bladeseg.io.checkpoint import CHECKPOINT_FILE
+from bladeseg.io.lock import lock_run_dir
 from bladeseg.io.metrics import MetricsFile, read_metrics
 from bladeseg.sim.measure import DEPTH_TOLERANCE, settled_bed_report
-from bladeseg.sim.outputs import SNAPSHOTS_DIR, standard_writers
+from bladeseg.sim.outputs import standard_writers
 from bladeseg.sim.progress import Display, RunLog
+from bladeseg.sim.resume_checks import check_resumable, is_unstarted, refusal
+from bladeseg.sim.rundir import (LOG_FILE, METRICS_FILE, RUN_FILES, SCENE_FILE, project_files,
+                                 remove_project_files, remove_stale_temporaries)
+from bladeseg.sim.stopping import StopSignals
 from bladeseg.sim.writer import CheckpointView
 
 __all__ = ["create_run", "resume_run", "default_out_dir", "RUN_FILES"]
-
-RUN_FILES = ("scene.toml", "metrics.csv", "profiles.npz", "fit.json", CHECKPOINT_FILE, "run.log", "ycm.png")
-"""Files whose presence means a run is in the directory."""
-RUN_OUTPUTS = ("movie.mp4", "movie.gif", "regions.json")
-"""Also replaced by ``overwrite`` (with the frames), but not a sign that a run is there."""
-SCENE_FILE = "scene.toml"
 
 
 def default_out_dir(scene: S.Scene) -> Path:
@@ -48,47 +47,22 @@ def init_runtime(scene: S.Scene):
                        f"threads={n.threads}") from None
 
 
-def flatten(d: dict, prefix: str = "") -> dict:
-    """``{"a": {"b": 1}}`` -> ``{"a.b": 1}``."""
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(flatten(v, f"{prefix}{k}."))
-        else:
-            out[prefix + k] = v
-    return out
-
-
-def scene_physics(scene_dict: dict) -> dict:
-    """A scene dict without what a resume may change (run length and output
-    cadence, backend and threads)."""
-    d = json.loads(json.dumps(scene_dict))
-    d.pop("run", None)
-    d.pop("name", None)
-    for k in ("arch", "threads"):
-        d.get("numerics", {}).pop(k, None)
-    return d
+def refuse_existing_run(out: Path, overwrite: bool, keep=()):
+    """Refuse a directory holding files of a run (any file bladeseg writes,
+    except the names in ``keep``) unless ``overwrite``."""
+    existing = [str(f.relative_to(out)) for f in project_files(out) if f.name not in keep]
+    if existing and not overwrite:
+        shown = ", ".join(existing[:4]) + (f" and {len(existing) - 4} more" if len(existing) > 4 else "")
+        raise RunError(f"{out} already holds a run ({shown}); continue it with "
+                       f"'bladeseg resume {out}', or choose another --out, or pass --overwrite")
 
 
 def clear_run_dir(out: Path, overwrite: bool):
-    existing = [name for name in RUN_FILES if (out / name).exists()]
-    if existing and not overwrite:
-        raise RunError(f"{out} already holds a run ({', '.join(existing)}); continue it with "
-                       f"'bladeseg resume {out}', or choose another --out, or pass --overwrite")
+    """With ``overwrite``, remove the files bladeseg wrote in ``out`` (never others)."""
+    refuse_existing_run(out, overwrite)
     out.mkdir(parents=True, exist_ok=True)
-    for name in existing:
-        (out / name).unlink()
     if overwrite:
-        from bladeseg.viz import clear_frames
-        clear_frames(out)
-        for name in RUN_OUTPUTS:
-            if (out / name).exists():
-                (out / name).unlink()
-    snap = out / SNAPSHOTS_DIR
-    if snap.is_dir():
-        for f in snap.glob("pass_*"):
-            f.unlink()
-    clear_flow(out)
+        remove_project_files(out)
 
 
 def attach_writers(run, writers, frames):
@@ -121,8 +95,11 @@ def report_bed(run):
         run.log("WARNING: " + msg)
 
 
-def create_run(cls, scene, out_dir, passes, *, overrides, use_cache, overwrite, progress, console, frames):
-    """See :meth:`bladeseg.sim.run.Run.create`."""
+def create_run(cls, scene, out_dir, passes, *, overrides, use_cache, overwrite, progress, console, frames,
+               lock=None, restart=False):
+    """See :meth:`bladeseg.sim.run.Run.create`. ``lock``: the run directory's
+    lock, already held (a resume that starts an unstarted run); ``restart``:
+    keep that run's ``scene.toml`` and ``run.log``."""
     if isinstance(scene, str):
         scene = S.preset(scene)
     overrides = list(overrides)
@@ -132,13 +109,31 @@ def create_run(cls, scene, out_dir, passes, *, overrides, use_cache, overwrite, 
         scene = scene.with_overrides(overrides)
     scene.validate()
     out = Path(out_dir) if out_dir is not None else default_out_dir(scene)
-    clear_run_dir(out, overwrite)
+    keep = (SCENE_FILE, LOG_FILE, METRICS_FILE) if restart else ()
+    refuse_existing_run(out, overwrite, keep)  # before the lock: a refusal changes nothing
+    lock = lock if lock is not None else lock_run_dir(out, create=True)
+    try:
+        run = _create_locked(cls, scene, out, use_cache=use_cache, overwrite=overwrite, progress=progress,
+                             console=console, frames=frames, keep=keep)
+    except BaseException:
+        lock.release()
+        raise
+    run.lock = lock
+    return run
+
+
+def _create_locked(cls, scene, out, *, use_cache, overwrite, progress, console, frames, keep):
+    refuse_existing_run(out, overwrite, keep)  # again, now that no other writer can start
+    if overwrite:
+        remove_project_files(out)
+    else:
+        remove_stale_temporaries(out)
     init_runtime(scene)
     from bladeseg import runtime
     from bladeseg.sim import settle as prepare
 
     display = Display(progress, console)
-    scene.to_toml(out / SCENE_FILE)
+    atomic_text(out / SCENE_FILE, scene.to_toml_string())
     log = RunLog(out, display)
     with display:
         log(f"bladeseg run {scene.name} in {out}")
@@ -148,13 +143,16 @@ def create_run(cls, scene, out_dir, passes, *, overrides, use_cache, overwrite, 
         rt = runtime.current()
         log(f"backend {rt.arch}, precision {rt.precision}, threads {rt.threads or 'default'}")
         t0 = time.perf_counter()
+        stop = StopSignals(immediate=True)  # SIGTERM and SIGHUP as Ctrl-C: nothing to checkpoint yet
         try:
-            engine, report = prepare.settled_engine(scene, use_cache=use_cache, progress=display.settle, log=log)
+            with stop:
+                engine, report = prepare.settled_engine(scene, use_cache=use_cache, progress=display.settle,
+                                                        log=log)
         except KeyboardInterrupt:
             msg = (f"interrupted while settling: nothing recorded yet (a settled bed is cached only "
                    f"once it is complete); start again with 'bladeseg resume {out}'")
             log(msg)
-            raise RunInterrupted(msg, checkpointed=False) from None
+            raise RunInterrupted(msg, checkpointed=False, signum=stop.signum or signal.SIGINT) from None
         settle = report.to_dict()
         settle.pop("history", None)
         settle.update(cache_key=S.settle_cache_key(scene), seconds_to_prepare=time.perf_counter() - t0)
@@ -180,6 +178,19 @@ def resume_run(cls, out_dir, passes, *, progress, console, numerics, frames):
     toml = out / SCENE_FILE
     if not toml.exists():
         raise RunError(f"{out} is not a bladeseg run directory (no scene.toml)")
+    lock = lock_run_dir(out)  # before anything is read to be changed
+    try:
+        run = _resume_locked(cls, out, passes, progress=progress, console=console, numerics=numerics,
+                             frames=frames, lock=lock)
+    except BaseException:
+        lock.release()
+        raise
+    run.lock = lock
+    return run
+
+
+def _resume_locked(cls, out, passes, *, progress, console, numerics, frames, lock):
+    toml = out / SCENE_FILE
     scene = S.Scene.from_toml(toml)
     overrides = {}
     if passes is not None:
@@ -189,18 +200,13 @@ def resume_run(cls, out_dir, passes, *, progress, console, numerics, frames):
             overrides[f"numerics.{k}"] = v
     if overrides:
         scene = scene.with_overrides(overrides)
-    ck_path = out / CHECKPOINT_FILE
-    if not ck_path.exists():
-        run = create_run(cls, scene, out, None, overrides=(), use_cache=True, overwrite=True, progress=progress,
-                         console=console, frames=frames)
-        run.log("no checkpoint found: started over from the settled bed")
+    if not (out / CHECKPOINT_FILE).exists() and is_unstarted(out):
+        # stopped while settling: nothing recorded, nothing to lose; scene.toml and run.log stay
+        run = create_run(cls, scene, out, None, overrides=(), use_cache=True, overwrite=False, progress=progress,
+                         console=console, frames=frames, lock=lock, restart=True)
+        run.log("no checkpoint and no record yet (stopped while settling): started from the settled bed")
         return run
-    meta, state = read_checkpoint(ck_path)
-    a, b = flatten(scene_physics(meta["scene"])), flatten(scene_physics(scene.to_dict()))
-    changed = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
-    if changed:
-        raise RunError(f"{toml} differs from the scene the checkpoint was taken with "
-                       f"({', '.join(changed)}); restore it, or start a new run")
+    meta, state = check_resumable(out, scene)  # refuses, changing nothing, unless it can continue exactly
     init_runtime(scene)
     from bladeseg import runtime
     from bladeseg.sim import settle as prepare
@@ -208,35 +214,23 @@ def resume_run(cls, out_dir, passes, *, progress, console, numerics, frames):
     display = Display(progress, console)
     rt = runtime.current()
     n_done = int(meta["passes_done"])
-    if scene.run.passes < n_done:
-        raise RunError(f"the run has {n_done} passes already; ask for at least that many (--passes)")
-    if scene.steps_per_pass != int(meta["steps_per_pass"]):
-        raise RunError("steps per pass changed since the checkpoint")
-    saved = meta.get("writers", {})
-    writers = standard_writers(scene)
-    notes = []
-    for w in writers:
-        view = CheckpointView(n_done, int(meta["step"]), int(meta["n_records"]), saved.get(w.name, {}).get("state", {}))
-        notes += w.rollback(out, view)
-    rows = read_metrics(out)
-    if len(rows) != int(meta["n_records"]) or (rows and rows[-1]["pass"] != n_done):
-        raise RunError(f"{out / 'metrics.csv'} holds {len(rows)} records ending at pass "
-                       f"{rows[-1]['pass'] if rows else None}; the checkpoint expects {meta['n_records']} "
-                       f"ending at pass {n_done}")
-    from bladeseg.viz import rollback_frames
-    dropped_frames = rollback_frames(out, int(meta["step"]))
-    if dropped_frames:
-        notes.append(f"removed {dropped_frames} frames written after the checkpoint (step {int(meta['step'])})")
-    snap = out / SNAPSHOTS_DIR
-    for tmp in list(out.glob(".*.tmp")) + (list(snap.glob(".*.tmp")) if snap.is_dir() else []):
-        tmp.unlink()
-    engine = prepare.make_engine(scene, state=state, blade_moving=True)
-    if overrides:
-        scene.to_toml(toml)
+    try:  # built before anything is rolled back: a state that does not fit refuses the resume
+        engine = prepare.make_engine(scene, state=state, blade_moving=True)
+    except Exception as err:
+        raise refusal(out, f"{out / CHECKPOINT_FILE} does not fit the scene ({type(err).__name__}: {err})",
+                      restore=out / CHECKPOINT_FILE) from None
+    try:
+        writers, rows, notes = _roll_back(out, scene, meta)
+        if overrides:
+            atomic_text(toml, scene.to_toml_string())
+    except BaseException:
+        engine.close()
+        raise
     run = cls(scene, out, engine, blade_start_step=meta["blade_start_step"], passes_done=n_done, metrics=rows,
               settle=meta.get("settle", {}), pass_wall=meta.get("pass_wall", 0.0),
               pass_steps_timed=meta.get("pass_steps_timed", 0), display=display, log=RunLog(out, display))
     attach_writers(run, writers, frames)
+    saved = meta.get("writers", {})
     for w in run.writers:
         if w.name in saved:
             w.load_state(saved[w.name].get("state", {}))
@@ -251,3 +245,25 @@ def resume_run(cls, out_dir, passes, *, progress, console, numerics, frames):
         run.log(note)
     return run
 
+
+def _roll_back(out, scene, meta):
+    """Every writer undoes what it wrote after the checkpoint (the checks of
+    :func:`check_resumable` passed); returns (writers, metrics rows, notes)."""
+    n_done, step = int(meta["passes_done"]), int(meta["step"])
+    saved = meta.get("writers", {})
+    writers = standard_writers(scene)
+    notes = []
+    for w in writers:
+        view = CheckpointView(n_done, step, int(meta["n_records"]), saved.get(w.name, {}).get("state", {}))
+        notes += w.rollback(out, view)
+    rows = read_metrics(out)
+    if len(rows) != int(meta["n_records"]) or (rows and rows[-1]["pass"] != n_done):
+        raise RunError(f"{out / METRICS_FILE} holds {len(rows)} records ending at pass "
+                       f"{rows[-1]['pass'] if rows else None}; the checkpoint expects {meta['n_records']} "
+                       f"ending at pass {n_done}")
+    from bladeseg.viz import rollback_frames
+    dropped_frames = rollback_frames(out, step)
+    if dropped_frames:
+        notes.append(f"removed {dropped_frames} frames written after the checkpoint (step {step})")
+    remove_stale_temporaries(out)  # of the project's files only
+    return writers, rows, notes

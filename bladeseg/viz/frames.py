@@ -45,14 +45,14 @@ from typing import Optional
 
 import numpy as np
 
-from bladeseg.io.atomic import atomic_text, atomic_write
+from bladeseg.io.atomic import atomic_text, atomic_write, remove_temporaries
 from bladeseg.sim.triggers import EverySimSeconds, Never, Trigger
 from bladeseg.sim.writer import Writer
 from bladeseg.viz.renderer import FrameRenderer, FrameTiming
 from bladeseg.viz.run_view import DEFAULT_WIDTH, framing, overlays_for, reference_state, scene_box
 
 __all__ = ["FRAMES_DIR", "INDEX_NAME", "FRAME_PATTERN", "INDEX_COLUMNS", "FrameWriter", "frames_trigger",
-           "frame_path", "frame_number", "read_index", "next_frame_number", "rollback_frames", "clear_frames"]
+           "frame_path", "frame_number", "read_index", "next_frame_number", "rollback_frames", "clear_frames", "is_frame_file"]
 
 FRAMES_DIR = "frames"
 INDEX_NAME = "index.csv"
@@ -267,8 +267,7 @@ def rollback_frames(run_dir, step: int, directory=None) -> int:
         if number is not None and number not in kept:
             f.unlink()
             removed += 1
-    for tmp in directory.glob(".*.tmp*"):
-        tmp.unlink()
+    remove_temporaries(directory, is_frame_file)  # of a write cut short; no other hidden file
     index = directory / INDEX_NAME
     if rows or index.exists():
         text = io.StringIO()
@@ -282,10 +281,20 @@ def rollback_frames(run_dir, step: int, directory=None) -> int:
     return removed
 
 
-def clear_frames(run_dir):
-    """Delete a run directory's frames (``bladeseg run --overwrite``)."""
+def is_frame_file(name: str) -> bool:
+    """Whether ``name`` is a file :class:`FrameWriter` writes (``frame_NNNNNN.png``, ``index.csv``)."""
+    return name == INDEX_NAME or (name.endswith(".png") and frame_number(Path(name)) is not None)
+
+
+def clear_frames(run_dir) -> int:
+    """Delete a run directory's frames (``bladeseg run --overwrite``): the
+    frame writer's own files only. Returns how many."""
     directory = Path(run_dir) / FRAMES_DIR
+    removed = 0
     if directory.is_dir():
-        for f in list(directory.glob(FRAME_PATTERN)) + [directory / INDEX_NAME]:
-            if f.exists():
+        for f in sorted(directory.iterdir()):
+            if f.is_file() and is_frame_file(f.name):
                 f.unlink()
+                removed += 1
+        removed += len(remove_temporaries(directory, is_frame_file))
+    return removed
