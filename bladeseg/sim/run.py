@@ -229,8 +229,10 @@ class Run(RunTables, RunFrames):
         of passes (written to scene.toml). ``numerics`` (e.g. ``{"threads": 4}``)
         may change arch/threads/precision (the continuation is then no longer
         bit-exact). ``frames``: as in :meth:`create`; frames written after the
-        checkpoint are removed and the numbering continues. Without a
-        checkpoint (killed while settling) the run starts over."""
+        checkpoint are removed and the numbering continues. A run that cannot
+        be continued exactly is refused (RunError, nothing changed;
+        :mod:`bladeseg.sim.resume_checks`); one stopped while settling, with
+        nothing recorded, is started."""
         return resume_run(cls, out_dir, passes, progress=progress, console=console, numerics=numerics,
                           frames=frames)
 
