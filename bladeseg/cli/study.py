@@ -1,4 +1,5 @@
-"""``bladeseg study accuracy``: what accuracy costs in time (:mod:`bladeseg.studies.accuracy`)."""
+"""``bladeseg study accuracy``: what accuracy costs in time (:mod:`bladeseg.studies.accuracy`);
+``bladeseg study stability``: the hard-case matrix (:mod:`bladeseg.studies.stability`)."""
 from __future__ import annotations
 
 import sys
@@ -9,12 +10,14 @@ __all__ = ["register", "run"]
 
 
 def register(subparsers):
-    """``study`` with its one study, ``accuracy``."""
+    """``study`` with its studies, ``accuracy`` and ``stability``."""
     from bladeseg.studies.knobs import KNOBS, QUICK_KNOBS, label_value
-    p = subparsers.add_parser("study", help="accuracy against wall time: 'bladeseg study accuracy --help'",
-                              description="Studies: 'bladeseg study accuracy [options]'.")
+    p = subparsers.add_parser("study", help="accuracy against wall time, the hard-case matrix: "
+                                            "'bladeseg study accuracy|stability --help'",
+                              description="Studies: 'bladeseg study accuracy [options]', "
+                                          "'bladeseg study stability [options]'.")
     p.set_defaults(handler=run, study=None)
-    which = p.add_subparsers(dest="study", metavar="accuracy")
+    which = p.add_subparsers(dest="study", metavar="accuracy|stability")
     a = which.add_parser(
         "accuracy", help="vary one knob at a time, accuracy against wall time",
         description="What accuracy costs in time: vary one knob at a time away from a reference (the "
@@ -41,6 +44,56 @@ def register(subparsers):
     a.add_argument("--threads", type=int, default=None, help="CPU threads (default: Taichi's)")
     a.add_argument("--arch", default="cpu", help="Taichi backend (default cpu)")
     a.set_defaults(handler=run)
+    register_stability(which)
+
+
+def register_stability(which):
+    """``study stability``: the hard-case matrix."""
+    from bladeseg.studies.stability import CASES
+    s = which.add_parser(
+        "stability", help="hard cases: stable within stated bounds, or refused up front",
+        description="The hard-case matrix: each case either runs and stays within bounds stated from its "
+                    "parameters (max overlap, largest speed, energy drift), or is refused up front with the "
+                    "reason. Prints a Markdown table (or JSON) and writes stability.md and stability.json "
+                    "to --out. Exit status 1 when a case does neither.",
+        epilog="Cases: " + "; ".join(f"{c.name} ({c.what})" for c in CASES.values())
+               + ". Expected wall time on 1-2 CPU cores of an idle machine: --quick about 2 minutes, "
+                 "the full matrix about 6.")
+    s.add_argument("--quick", action="store_true",
+                   help="a quarter of each blade pass, shorter settling and relaxation, overburden by weight")
+    s.add_argument("--json", action="store_true", help="print JSON instead of the Markdown table")
+    s.add_argument("--case", action="append", metavar="NAME", help="run only this case (repeatable)")
+    s.add_argument("--out", default="outputs/stability", help="output directory (default outputs/stability)")
+    s.add_argument("--threads", type=int, default=None, help="CPU threads (default: Taichi's)")
+    s.set_defaults(handler=run_stability)
+
+
+def run_stability(args) -> int:
+    """Exit status 0 when every case is stable or refused as expected, 1 otherwise."""
+    import difflib
+    from bladeseg import runtime
+    from bladeseg.studies import stability as ST
+    from bladeseg.studies.stability_report import markdown, to_json, write_report
+    names = args.case or None
+    for name in names or ():
+        if name not in ST.CASES:
+            guess = difflib.get_close_matches(name, list(ST.CASES), n=1)
+            hint = f"; did you mean {guess[0]!r}?" if guess else ""
+            raise UsageError(f"unknown stability case {name!r}{hint} (cases: {', '.join(ST.CASES)})")
+    if args.threads is not None and args.threads < 1:
+        raise UsageError(f"--threads must be >= 1, got {args.threads}")
+    if runtime.current() is None:
+        runtime.init(arch="cpu", precision="f64", threads=args.threads)
+
+    def progress(out):
+        print(f"{out.case}: {out.verdict} ({out.wall_seconds:.1f} s)", file=sys.stderr, flush=True)
+
+    outcomes = ST.run_cases(names, quick=args.quick, progress=progress)
+    settings = {"quick": bool(args.quick), "cases": [o.case for o in outcomes], "threads": args.threads}
+    paths = write_report(outcomes, args.out, settings)
+    print(to_json(outcomes, settings) if args.json else markdown(outcomes), end="" if not args.json else "\n")
+    print(f"wrote {paths['markdown']} and {paths['json']}", file=sys.stderr)
+    return 0 if all(ST.as_expected(o) for o in outcomes) else 1
 
 
 def parse_values(items) -> dict:
@@ -58,7 +111,7 @@ def parse_values(items) -> dict:
 def run(args) -> int:
     """Exit status 2, with ``error: ...`` on stderr, for a request the study refuses."""
     if args.study != "accuracy":
-        raise UsageError("name a study: bladeseg study accuracy [options]")
+        raise UsageError("name a study: bladeseg study accuracy|stability [options]")
     values = parse_values(args.values)
     knobs = [k.strip() for k in args.knobs.split(",") if k.strip()] if args.knobs else None
     from bladeseg import runtime

@@ -127,6 +127,7 @@ def consistency_errors(scene) -> tuple[list[str], list[str]]:
 
     errors += record_errors(scene)
     errors += species_errors(scene)
+    errors += contact_softness_errors(scene)
     if scene.has_blade and scene.blade.speed * scene.dt > MAX_BLADE_STEP * d_min:
         errors.append(
             f"numerics.tc_over_dt = {scene.numerics.tc_over_dt:g} with blade.speed = {scene.blade.speed:g} m/s: "
@@ -184,3 +185,47 @@ def error_text(scene, errors: list[str]) -> str:
     if len(errors) == 1:
         return head + errors[0]
     return head + "".join(f"\n  - {e}" for e in errors)
+
+
+def contact_softness_errors(scene) -> list[str]:
+    """Contacts too soft for the blade or for the bed's weight (estimates of
+    docs/stability.md, refused where the spheres would pass through each
+    other or through the one-sphere-thick blade and wall):
+
+    * the blade strikes a sphere at rest at v_b and compresses the contact by
+      up to ``v_b / omega <= v_b t_c / pi`` (undamped linear spring); pushing
+      the pile behind it, by 1.4-2.9 times that (measured). Refused when
+      ``v_b t_c / pi`` reaches half the smallest radius.
+    * the weight of a column of the bed's full depth and one large sphere's
+      cross-section, ``phi rho g h d_max^2``, on one contact of the two
+      smallest spheres (``k = m_min / 2 (pi / t_c)^2``), about ten times the
+      mean contact force at the bottom; the largest resting overlaps measured
+      sit 2-4 times below it. Refused when it reaches the smallest diameter."""
+    import math as _math
+    c, b = scene.contact, scene.bed
+    d_min = scene.d_min
+    mm = 1e3
+    errors = []
+    if scene.has_blade:
+        push = scene.blade.speed * c.contact_time / _math.pi
+        if push >= 0.25 * d_min:
+            longest = 0.999 * 0.25 * d_min * _math.pi / scene.blade.speed  # printed to 3 digits: stay below
+            errors.append(
+                f"contact.contact_time = {c.contact_time:g} s is too soft for blade.speed = {scene.blade.speed:g} m/s: "
+                f"a sphere the blade strikes is compressed by up to v_b t_c / pi = {push * mm:.3g} mm, and the pile "
+                f"it pushes by up to about three times that, against a smallest radius of {0.5 * d_min * mm:.3g} mm: "
+                f"spheres would pass through the blade. Use contact.contact_time <= {longest:.3g} s or a slower "
+                f"blade.speed")
+    g = scene.gravity
+    k_min = 0.5 * scene.sphere_mass(d_min) * (_math.pi / c.contact_time) ** 2
+    load = b.packing_fraction * b.density * g * scene.h * scene.d_max ** 2 / k_min
+    if load >= d_min:
+        longest = 0.999 * c.contact_time * _math.sqrt(d_min / load)
+        errors.append(
+            f"contact.contact_time = {c.contact_time:g} s is too soft for this bed: the weight of a column of its "
+            f"depth ({scene.h * mm:.3g} mm) and one large sphere's cross-section on a contact of the smallest "
+            f"spheres compresses it by about {load * mm:.3g} mm, more than their diameter ({d_min * mm:.3g} mm; "
+            f"size ratio {scene.d_max / d_min:.3g}). Use contact.contact_time <= {longest:.3g} s, or a shallower "
+            f"bed.depth_over_dL or smaller size ratio")
+    return errors
+

@@ -68,12 +68,14 @@ def test_a_fraction_that_rounds_one_species_away_is_refused():
 
 
 def test_a_blade_that_moves_more_than_a_tenth_of_a_small_sphere_per_step_is_refused():
-    # tiny: t_c = 4 ms, dt = t_c/5 = 0.8 ms; at 5 m/s the blade moves 4 mm per step, d_min = 3.6 mm
-    text = refusal("numerics.tc_over_dt=5", "blade.speed=5", "domain.headroom=2.6")
+    # tiny at t_c = 0.5 ms (4 ms is too soft for 5 m/s), dt = t_c/5 = 0.1 ms; at 5 m/s the blade
+    # moves 0.5 mm per step, a tenth of d_min = 3.6 mm is 0.36 mm
+    text = refusal("numerics.tc_over_dt=5", "blade.speed=5", "domain.headroom=2.6", "contact.contact_time=0.5e-3")
     assert text.split(": ", 1)[1].startswith("numerics.tc_over_dt = 5 with blade.speed = 5 m/s")
-    want = math.ceil(5 * 4e-3 / (0.1 * 0.9 * 4e-3))
+    want = math.ceil(5 * 0.5e-3 / (0.1 * 0.9 * 4e-3))
     assert f"numerics.tc_over_dt >= {want}" in text
-    tiny_scene(f"numerics.tc_over_dt={want}", "blade.speed=5", "domain.headroom=2.6")  # the advice works
+    tiny_scene(f"numerics.tc_over_dt={want}", "blade.speed=5", "domain.headroom=2.6",
+               "contact.contact_time=0.5e-3")  # the advice works
 
 
 @pytest.mark.parametrize("key,value", [("contact.friction", 11.0), ("bed.density", 2.5),

@@ -187,7 +187,7 @@ def test_killed_sweep_rerun_loses_and_repeats_nothing(tmp_path):
 
 
 @pytest.mark.parametrize("key, values, attr", [
-    ("blade.speed", ["0.2", "0.8"], lambda s: s.blade.speed),
+    ("blade.speed", ["0.2", "0.6"], lambda s: s.blade.speed),
     ("bed.large_fraction", ["0.25", "0.75"], lambda s: s.bed.large_fraction),
     ("bed.d_small", ["0.003", "0.0045"], lambda s: s.bed.d_small),
     ("contact.friction", ["0.1", "0.6"], lambda s: s.contact.friction),
