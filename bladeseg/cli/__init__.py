@@ -45,8 +45,8 @@ from bladeseg.errors import SimulationError
 __all__ = ["main", "build_parser", "COMMAND_MODULES", "EXIT_USAGE", "EXIT_INTERRUPTED", "EXIT_FAILED",
            "UsageError"]
 
-COMMAND_MODULES = ("run", "presets", "sweep", "fit", "regions", "figures", "validate", "bench", "study", "render", "movie",
-                   "view")
+COMMAND_MODULES = ("run", "presets", "sweep", "collect", "fit", "regions", "figures", "validate", "bench", "study",
+                   "render", "movie", "view")
 """Subcommand modules in help order (``run`` registers ``run`` and ``resume``)."""
 
 

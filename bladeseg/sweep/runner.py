@@ -5,7 +5,9 @@ to an executor, and record every result as it comes.
 Re-running the same sweep continues it: done runs are kept, interrupted ones
 continue from their checkpoints (:func:`bladeseg.sweep.task.run_task`),
 failed ones are retried only with ``retry_failed``. One driver at a time: the
-sweep folder is locked while a driver writes it.
+sweep folder is locked while a driver writes it. SIGINT, SIGTERM and SIGHUP
+stop the driver alike: runs not started stay queued, running ones are asked
+to checkpoint and stop.
 """
 from __future__ import annotations
 
@@ -141,5 +143,7 @@ def run_sweep(plan: SweepPlan, out: Path, executor, *, retry_failed: bool = Fals
             echo(f"[{c['done']}/{len(plan.runs)} done, {c['failed']} failed, {c['running']} running] "
                  f"{result['id']} {result['state']} after {result.get('wall_seconds', 0.0) / 60:.1f} min{note}{eta}")
 
-        executor.run(specs, started, finished)
+        from bladeseg.sim.stopping import StopSignals
+        with StopSignals(immediate=True):  # SIGTERM and SIGHUP stop a sweep like Ctrl-C
+            executor.run(specs, started, finished)
     return status
