@@ -126,8 +126,8 @@ def _cases() -> list[Case]:
         overrides=[], gravity_scale=1e-3, headroom=B.weightless_headroom)
     add("blade-above-bed", "blade taller than the bed (h/h_b = 0.8)", overrides=["blade.height_ratio=0.8"],
         expect="refused", key="blade.height_ratio")
-    add("polydispersity-30", "diameters uniform in [0.7 d, 1.3 d] (L_x = 2.7 d_L), settled and driven",
-        overrides=["bed.polydispersity=0.3", "domain.width_over_dL=2.7"], settle=True)
+    add("polydispersity-30", "diameters uniform in [0.7 d, 1.3 d] (L_x = 2.7 d_L, t_c = 3 ms), settled and driven",
+        overrides=["bed.polydispersity=0.3", "domain.width_over_dL=2.7", "contact.contact_time=3e-3"], settle=True)
     return c
 
 

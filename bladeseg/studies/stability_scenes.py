@@ -118,6 +118,11 @@ def blade_limits(scene: S.Scene, box: Box, e_el: float, moving: bool, watch: Wat
     return limits, estimates
 
 
+TINY_SETTLE = 0.37
+"""Seconds the shared ``tiny`` bed settles: its rest check (twice the insertion
+grid's free-fall time, 0.17 s) plus 0.2 s of ring-down."""
+
+
 def settled_tiny(settle_time: float, contact_time: float | None = None) -> ParticleArrays:
     """The ``tiny`` bed settled for ``settle_time`` with the blade at rest, once
     per process: the start of the cases that change only the blade, the step
@@ -150,7 +155,7 @@ def _settled(settle_time: float, contact_time) -> ParticleArrays:
 
 
 def run_bed_case(name: str, what: str, overrides, passes: float, settle: float | None = None,
-                 reload_settle: float = 0.6, stiffen: float | None = None, gravity_scale: float = 1.0,
+                 reload_settle: float = TINY_SETTLE, stiffen: float | None = None, gravity_scale: float = 1.0,
                  headroom=None):
     """Build the case's scene (refused if its checks refuse it); with
     ``settle`` (seconds) settle its own bed from the insertion grid, watching
