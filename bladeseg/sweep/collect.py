@@ -155,7 +155,7 @@ def gather(paths: Sequence[PathLike]) -> "Collection":
     for r in runs:
         cases.setdefault(r.case, []).append(r)
     results = [fit_case(name, sorted(rs, key=lambda r: r.seed)) for name, rs in sorted(cases.items())]
-    return Collection(runs, results, pending, scaling(results))
+    return Collection(runs, results, pending, scaling(results), scaling(results, shape_ok=False))
 
 
 def _check_same_scene(case: str, runs: list):
@@ -196,14 +196,31 @@ def fit_case(case: str, runs: list) -> CaseResult:
     return CaseResult(case, runs, runs[0].scene, N, Y_mean, sigma, fit, verdict, *spread)
 
 
-def scaling(cases: list) -> Optional[OriginFit]:
-    """tau against x through the origin over the cases whose fit verdict is good."""
+UNRESOLVED = ("only ", "tau not resolved", "Y_max not resolved", "a linear ramp")
+"""Starts of verdict reasons that mean tau itself is not measured (the others flag
+the curve's shape: systematic residuals, residuals beyond sigma, two timescales)."""
+
+
+def tau_resolved(fit) -> bool:
+    """tau is measured: fitted, within the passes run, tau and the rise resolved to
+    50 %, not a linear ramp (whatever the verdict says about the curve's shape)."""
+    return (fit is not None and math.isfinite(fit.tau)
+            and not any(r.startswith(UNRESOLVED) or "exceeds the last pass" in r for r in fit.reasons))
+
+
+def scaling(cases: list, shape_ok: bool = True) -> Optional[OriginFit]:
+    """tau against x through the origin over the cases whose fit verdict is good
+    (``shape_ok``), or over every case whose tau is resolved (``shape_ok=False``:
+    also the cases whose curve the verdict flags, e.g. for systematic residuals
+    or a two-timescale rise, since their tau is still measured)."""
     used, excluded = [], {}
     for c in cases:
         if c.fit is None:
             excluded[c.case] = "not fitted"
-        elif not c.fit.exponential_ok:
+        elif shape_ok and not c.fit.exponential_ok:
             excluded[c.case] = "poor exponential fit: " + "; ".join(c.fit.reasons)
+        elif not shape_ok and not tau_resolved(c.fit):
+            excluded[c.case] = "tau not resolved: " + "; ".join(c.fit.reasons)
         else:
             used.append(c)
     if not used:
@@ -221,6 +238,8 @@ class Collection:
     cases: list
     pending: list
     scaling: Optional[OriginFit]
+    scaling_resolved: Optional[OriginFit] = None
+    """The same line over every case whose tau is resolved, shape verdict aside."""
 
     def case_rows(self) -> list:
         rows = []
@@ -285,6 +304,11 @@ class Collection:
             lines += [f"left out of the scaling fit: {c} ({why})" for c, why in self.scaling.excluded.items()]
         else:
             lines.append("scaling: no case has a good exponential fit; no line fitted")
+        r = self.scaling_resolved
+        if r is not None and (self.scaling is None or r.cases != self.scaling.cases):
+            lines.append(f"scaling over every case whose tau is resolved (shape verdict aside): {r.label()}; "
+                         f"R^2 uncentred {r.r_squared_uncentred:.3f}")
+            lines += [f"left out of that line: {c} ({why})" for c, why in r.excluded.items()]
         lines += [f"pending: {p.id} ({p.state}{'; ' + p.note if p.note else ''})" for p in self.pending]
         return "\n".join(lines) + "\n"
 

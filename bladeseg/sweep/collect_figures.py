@@ -149,6 +149,10 @@ def tau_scaling_figure(collection):
     if s is not None and math.isfinite(s.slope):
         x = np.linspace(0.0, 1.05 * max(c.x for c in fitted), 100)
         ax.plot(x, s.slope * x, "k-", lw=1.2, label=s.label())
+    r = collection.scaling_resolved
+    if r is not None and math.isfinite(r.slope) and (s is None or r.cases != s.cases):
+        x = np.linspace(0.0, 1.05 * max(c.x for c in fitted), 100)
+        ax.plot(x, r.slope * x, "k--", lw=1.0, label="every resolved tau: " + r.label())
     for c in fitted:
         ax.annotate(c.case, (c.x, c.fit.tau), textcoords="offset points", xytext=(4, 4), fontsize="x-small")
     ax.set_xlim(left=0.0)

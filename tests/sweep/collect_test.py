@@ -308,3 +308,19 @@ def test_a_run_too_short_to_fit_is_listed_and_its_figures_skipped_with_reasons(t
     figures, skipped = collection_figures(collection)
     assert list(figures) == ["ycm"]
     assert skipped["collapse"] == skipped["tau_scaling"] == "no case could be fitted"
+
+
+def test_tau_resolved_separates_a_flagged_shape_from_an_unmeasured_tau():
+    """A two-timescale rise is flagged by the verdict but its tau is measured (it enters the
+    looser scaling line); a linear ramp and a series shorter than tau are not measured."""
+    from bladeseg.analysis.fit import fit_exponential
+    from bladeseg.sweep.collect import tau_resolved
+    N = np.arange(0, 41, dtype=float)
+    two = 0.1 + 0.4 * -np.expm1(-N / 1.5) + 0.3 * -np.expm1(-N / 15.0)
+    fit = fit_exponential(N, two, sigma=np.full(N.shape, 0.002))
+    assert not fit.exponential_ok and any("two-timescale" in r for r in fit.reasons)
+    assert tau_resolved(fit)
+    ramp = fit_exponential(N, 0.1 + 0.01 * N + 1e-3 * np.sin(N), sigma=np.full(N.shape, 0.002))
+    assert not tau_resolved(ramp)
+    short = fit_exponential(N[:8], 0.1 + 0.7 * -np.expm1(-N[:8] / 30.0), sigma=np.full(8, 0.002))
+    assert not tau_resolved(short)
