@@ -32,6 +32,7 @@ from bladeseg.sim.measure import profile_series
 from bladeseg.sim.recorders import MeanSpeedRecorder, SampleCache, VelocityFieldRecorder
 from bladeseg.sim.recorders_tracers import DisplacementRecorder, TrajectoryRecorder
 from bladeseg.sim.recorders_series import BumpRecorder, LayerRecorder
+from bladeseg.sim.rundir import is_snapshot_file
 from bladeseg.sim.triggers import (AtPasses, Any, EveryPasses, EverySimSeconds, EveryWallMinutes, FinalPass,
                                    Never)
 from bladeseg.sim.writer import Writer
@@ -117,7 +118,7 @@ class SnapshotWriter(Writer):
         if directory.is_dir():
             for f in sorted(directory.glob(f"pass_*.{self.fmt}")):
                 n = snapshot_pass(f)
-                if n is not None and n > checkpoint.passes_done:
+                if n is not None and n > checkpoint.passes_done and is_snapshot_file(f.name):  # ours only
                     f.unlink()
                     dropped += 1
         return [f"removed {dropped} .{self.fmt} snapshots after pass {checkpoint.passes_done}"] if dropped else []

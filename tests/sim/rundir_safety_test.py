@@ -152,12 +152,13 @@ def test_resume_starts_a_run_stopped_while_settling_and_keeps_its_log(tmp_path):
 def test_a_resume_removes_only_its_own_temporaries_and_holds_the_directory_until_closed(copy):
     ours = [copy / ".checkpoint.npz.4242.tmp", copy / ".metrics.csv.tmp", copy / "snapshots" / ".pass_0002.npz.7.tmp"]
     foreign = [copy / ".notes.tmp", copy / ".backup.tmp", copy / "snapshots" / ".mine.tmp",
-               copy / "snapshots" / "pass_notes.txt"]
+               copy / "snapshots" / "pass_notes.txt", copy / "snapshots" / "pass_0003_mine.npz"]
     for f in ours + foreign:
         f.write_text("x")
     run = R.Run.resume(copy, console=False, frames=False)
     assert [f.name for f in ours if f.exists()] == []
-    assert [f.name for f in foreign if not f.exists()] == []  # before: .notes.tmp, .backup.tmp, .mine.tmp deleted
+    # before: .notes.tmp, .backup.tmp, .mine.tmp and pass_0003_mine.npz (as a snapshot after pass 2) deleted
+    assert [f.name for f in foreign if not f.exists()] == []
     # a second resume while this one is open: refused before it reads anything (before: both ran)
     with pytest.raises(RunError, match=rf"{copy} is being written by pid {os.getpid()} "):
         R.Run.resume(copy, console=False, frames=False)
