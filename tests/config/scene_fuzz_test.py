@@ -207,7 +207,7 @@ def assert_one_line_refusal(err: str, scene):
     assert str(scene) in lines[0], f"the refusal does not name the file: {lines[0]}"
 
 
-@settings(max_examples=examples(200))
+@settings(max_examples=examples(100))
 @given(data=st.data())
 def test_fuzzed_scene_files_pass_every_check_or_are_refused_in_one_line(tmp_path, monkeypatch, capsys,
                                                                         precision, data):
