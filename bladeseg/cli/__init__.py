@@ -70,6 +70,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if argv and not argv[0].startswith("-"):
         set_command(f"bladeseg {argv[0]}")  # names this process in the run-directory locks it takes
     try:
+        return exit_status(argv)
+    finally:
+        set_command(None)  # a later lock of this process (the Python API) is not this command's
+
+
+def exit_status(argv) -> int:
+    """Run the command; every error it can end in becomes one line and an exit status."""
+    try:
         code = dispatch(argv)
         sys.stdout.flush()  # inside the try: a reader gone away is seen here, not at exit
         return code

@@ -14,9 +14,14 @@ The kernel releases a flock when its process dies (SIGKILL included), so the
 lock file a dead process leaves behind blocks nobody; the file itself stays
 (removing it could let two processes hold locks on two different files). A
 lock is released by :meth:`RunLock.release`, when the object is collected,
-or when the process exits. Locks do not nest: a second lock on the same
-directory is refused even in the same process (flock locks belong to the
-open file, not the process).
+or when the process exits.
+
+A second :class:`RunLock` on the same directory is refused even in the same
+process (flock locks belong to the open file, not the process): two runs of
+one directory in one process would repeat records as two processes would.
+The commands that only add outputs (:func:`holding`: render, movie, figures,
+fit, regions) do not lock a process out of a directory it holds itself (a
+notebook that keeps its run open and draws its figures).
 """
 from __future__ import annotations
 
@@ -29,16 +34,30 @@ import socket
 import sys
 import time
 import warnings
+import weakref
 from datetime import datetime
 from pathlib import Path
 from typing import Iterator, Optional, Union
 
 from bladeseg.errors import RunError
 
-__all__ = ["LOCK_FILE", "RunLock", "holding", "holding_for", "lock_run_dir", "set_command", "current_command"]
+__all__ = ["LOCK_FILE", "RunLock", "holding", "holding_for", "lock_run_dir", "set_command", "current_command",
+           "held_here"]
 
 LOCK_FILE = ".lock"
 _command: Optional[str] = None
+_held: "weakref.WeakValueDictionary[str, RunLock]" = weakref.WeakValueDictionary()
+"""Run directory (resolved) -> the lock this process holds on it."""
+
+
+def _key(run_dir: Union[str, Path]) -> str:
+    return str(Path(run_dir).resolve())
+
+
+def held_here(run_dir: Union[str, Path]) -> bool:
+    """Whether this process holds the lock of ``run_dir``."""
+    lock = _held.get(_key(run_dir))
+    return lock is not None and lock.held
 
 
 def set_command(command: Optional[str]) -> None:
@@ -116,6 +135,7 @@ class RunLock:
                           f"other bladeseg process writes it", RuntimeWarning, stacklevel=2)
             return self
         self.fd, self.pid = fd, os.getpid()
+        _held[_key(self.run_dir)] = self
         holder = {"pid": os.getpid(), "host": socket.gethostname(), "command": self.command or current_command(),
                   "started": datetime.now().isoformat(sep=" ", timespec="seconds")}
         try:
@@ -141,6 +161,8 @@ class RunLock:
         if self.pid != os.getpid():
             os.close(fd)  # a forked child's copy: the lock stays its parent's (the open file is shared)
             return
+        if _held.get(_key(self.run_dir)) is self:
+            del _held[_key(self.run_dir)]
         try:
             os.ftruncate(fd, 0)
         except OSError:
@@ -174,13 +196,14 @@ def lock_run_dir(run_dir: Union[str, Path], command: Optional[str] = None, creat
 @contextlib.contextmanager
 def holding(*run_dirs: Union[str, Path], command: Optional[str] = None) -> Iterator[list]:
     """``with holding(dir_a, dir_b): ...``: the locks of every directory (all
-    or none), released at the end."""
+    or none), released at the end; a directory this process holds already
+    (:func:`held_here`) is written under that lock."""
     locks = []
     try:
         seen = set()
         for d in run_dirs:
-            if Path(d).resolve() not in seen:
-                seen.add(Path(d).resolve())
+            if _key(d) not in seen and not held_here(d):
+                seen.add(_key(d))
                 locks.append(lock_run_dir(d, command))
         yield locks
     finally:

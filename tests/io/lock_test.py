@@ -64,13 +64,16 @@ def test_another_process_holding_the_lock_is_named_and_its_death_frees_it(tmp_pa
 def test_holding_takes_every_lock_or_none(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     a.mkdir()
-    taken = lock_run_dir(b, create=True)
-    with pytest.raises(RunError, match="being written"):
-        with holding(a, b):
-            pass
-    taken.release()
-    with holding(a):  # a was released when b was refused
-        pass
+    b.mkdir()
+    proc = start_holder(b)
+    try:
+        with pytest.raises(RunError, match="being written"):
+            with holding(a, b):
+                pass
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    lock_run_dir(a).release()  # a was released when b was refused
     with holding(tmp_path / "missing") as locks:
         assert not locks[0].held and not (tmp_path / "missing").exists()  # nothing made, nothing to lock
     with holding_for(a, tmp_path / "elsewhere.mp4") as locks:
@@ -79,20 +82,39 @@ def test_holding_takes_every_lock_or_none(tmp_path):
             assert inner[0].held
 
 
-@pytest.mark.parametrize("argv", [["fit", "{d}"], ["figures", "{d}"], ["regions", "{d}", "--json"],
-                                  ["movie", "{d}", "--from", "frames"]])
-def test_writing_commands_refuse_a_run_directory_being_written(tmp_path, capsys, argv):
+COMMANDS = (["fit", "{d}"], ["figures", "{d}"], ["regions", "{d}", "--json"], ["movie", "{d}", "--from", "frames"],
+            ["render", "{d}"])
+
+
+def test_writing_commands_refuse_a_run_directory_another_process_writes(tmp_path, capsys):
     fake_run_dir(tmp_path, passes=3, flow=False)
-    before = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir() if p.is_file()}
     (tmp_path / "frames").mkdir()
-    holder = lock_run_dir(tmp_path)
+    before = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir() if p.is_file()}
+    proc = start_holder(tmp_path)
     try:
-        assert cli.main([a.format(d=tmp_path) for a in argv]) == 2
+        for argv in COMMANDS:
+            assert cli.main([a.format(d=tmp_path) for a in argv]) == 2, argv  # before: 0, the files rewritten
+            err = capsys.readouterr().err
+            assert err.startswith(f"bladeseg: error: {tmp_path} is being written by pid {proc.pid} "
+                                  f"(bladeseg resume, started "), err
+            assert len(err.strip().splitlines()) == 1
     finally:
-        holder.release()
-    err = capsys.readouterr().err
-    assert err.startswith(f"bladeseg: error: {tmp_path} is being written by pid {os.getpid()}"), err
-    assert len(err.strip().splitlines()) == 1
-    after = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir() if p.is_file() and p.name != LOCK_FILE}
-    assert after == {k: v for k, v in before.items() if k != LOCK_FILE}  # nothing was written
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    after = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir() if p.is_file()}
+    assert {k: v for k, v in after.items() if k != LOCK_FILE} == {k: v for k, v in before.items() if k != LOCK_FILE}
     assert not (tmp_path / "figures").exists() and not (tmp_path / "regions.json").exists()
+
+
+def test_a_process_is_not_locked_out_of_a_directory_it_holds(tmp_path, capsys):
+    # a notebook that keeps its run open draws its figures; a second Run of it is still refused
+    fake_run_dir(tmp_path, passes=3, flow=False)
+    lock = lock_run_dir(tmp_path)
+    try:
+        assert cli.main(["fit", str(tmp_path)]) == 0
+        assert (tmp_path / "ycm.png").is_file()
+        with pytest.raises(RunError, match="being written"):
+            lock_run_dir(tmp_path)
+        assert lock.held
+    finally:
+        lock.release()
