@@ -194,7 +194,11 @@ def far_domain(name, what, quick: bool, length: float = 10.0, contact_time: floa
     ``zeta = g / (k_n / m) = 2.5e-7 m`` of t_c = 0.5 ms. Bounds: the resting
     overlap equals ``g / (k_n / m)`` (the wall counts as infinitely heavy) to
     64 f32 round-offs (the products k_n zeta and m g and their difference, plus
-    the ring-down left after 100 contact times, ``exp(-gamma_n t) = 3e-10``);
+    the ring-down left after 100 contact times, ``exp(-gamma_n t) = 3e-10``),
+    measured with the radii as the engine stores them: radii are in the
+    running precision, and in f32 a 2 mm radius is off by up to 1.2e-10 m,
+    0.05 % of this overlap, the same anywhere in the box (against the nominal
+    radii the resting overlap is off by 3.6e-4, measured);
     the collision restitutes epsilon within one step of the dashpot's
     attraction, ``2 gamma_n dt`` relative (``bladeseg validate``'s bound)."""
     from bladeseg import kinds as K
@@ -216,7 +220,8 @@ def far_domain(name, what, quick: bool, length: float = 10.0, contact_time: floa
     watch = Watch(e)
     watch.run(int(round(100 * contact_time / dt)))
     x, v = e.positions(), e.velocities()
-    resting = r_w + r - float(np.linalg.norm(e.box.minimum_image(x[1] - x[0])))
+    stored = e.particles().radius  # in the running precision: an f32 radius of 2 mm is off by up to 1.2e-10 m
+    resting = stored[0] + stored[1] - float(np.linalg.norm(e.box.minimum_image(x[1] - x[0])))
     e_time = e.time
     e.close()
     analytic = 9.8 / model.tables()[0][0, 0]
