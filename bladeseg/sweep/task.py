@@ -2,11 +2,11 @@
 
 :func:`run_task` is what every executor calls, on this machine or on a Dask
 worker: it looks at the run directory and does what continues it exactly:
-nothing if the run is complete, ``bladeseg resume`` if it has a checkpoint,
-``bladeseg run`` otherwise (with ``--overwrite`` only when the directory holds
-a start that never reached its first checkpoint, so nothing recorded is
-lost). A task that is run twice, or retried after its worker died, therefore
-neither repeats nor loses a pass. The child process is killed if the process
+nothing if the run is complete, ``bladeseg resume`` if it holds a run
+(resume also starts a run stopped while settling, and refuses, failing the
+task with its reason, whatever it cannot continue exactly), ``bladeseg run``
+otherwise; never ``--overwrite``. A task that is run twice, or retried after
+its worker died, therefore neither repeats nor loses a pass. The child process is killed if the process
 that started it dies (Linux), so a retried task never meets an orphan still
 writing the same directory.
 
@@ -58,17 +58,16 @@ def _die_with_parent():  # pragma: no cover - runs in the child
 
 
 def command(spec: dict, run_dir: Path) -> list:
-    """The ``bladeseg`` command that continues this run exactly."""
-    has_ck, last_pass = run_dir_progress(run_dir)
+    """The ``bladeseg`` command that continues this run exactly: ``resume`` once the
+    run directory holds a scene (it continues from the checkpoint, starts a run
+    stopped while settling, or refuses when it cannot continue exactly), ``run``
+    otherwise. Never ``--overwrite``: a directory that cannot be continued fails
+    its run with resume's reason instead of losing what it holds."""
     py = [sys.executable, "-m", "bladeseg"]
-    if has_ck and last_pass >= 0:
+    if (run_dir / "scene.toml").exists():
         cmd = py + ["resume", str(run_dir), "--passes", str(spec["passes"])]
     else:
-        scene = Path(spec["sweep_dir"]) / spec["scene"]
-        cmd = py + ["run", str(scene), "--out", str(run_dir)]
-        if run_dir.exists() and any(run_dir.iterdir()):
-            # a start killed before its first checkpoint: nothing recorded to lose
-            cmd.append("--overwrite")
+        cmd = py + ["run", str(Path(spec["sweep_dir"]) / spec["scene"]), "--out", str(run_dir)]
     cmd += ["--no-progress", "--no-frames", "--no-movie"]
     for key in ("threads", "arch", "precision"):
         if spec.get(key) is not None:

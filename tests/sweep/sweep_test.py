@@ -110,10 +110,12 @@ def test_task_continues_what_the_run_directory_holds(tmp_path):
     assert cmd[3] == "run" and "--overwrite" not in cmd  # nothing there: a fresh run
     run_dir.mkdir(parents=True)
     (run_dir / "scene.toml").write_text("")
-    assert "--overwrite" in command(spec, run_dir)  # a start that never reached its checkpoint
-    (run_dir / "checkpoint.npz").write_bytes(b"")
-    (run_dir / "metrics.csv").write_text("pass,Y_CM\n0,0.1\n")
+    # a start stopped while settling, or a run with a checkpoint: resume continues it (or refuses)
     assert command(spec, run_dir)[3:5] == ["resume", str(run_dir)]
+    (run_dir / "scene.toml").unlink()
+    (run_dir / "metrics.csv").write_text("pass,Y_CM\n0,0.1\n")
+    cmd = command(spec, run_dir)  # recorded work without its scene: run refuses, nothing is overwritten
+    assert cmd[3] == "run" and "--overwrite" not in cmd
 
 
 class ScriptedExecutor(Executor):
