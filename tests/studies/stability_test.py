@@ -15,6 +15,10 @@ from support import tiny_scene
 
 PHYSICS = {"elastic-gas", "periodic-fast", "initial-overlap-20", "f32-10m"}
 """Cases bounded by conservation laws alone (run in f64 and in f32)."""
+SLOW = {"dt-tc10", "dt-tc5", "size-ratio-5", "overburden-16.3", "overburden-30", "blade-1ms", "blade-5ms",
+        "elastic-gas", "near-zero-gravity", "polydispersity-30"}
+"""Over 10 s each in quick mode on 2 shared cores (12-58 s, docs/measurements/2026-12-17-stability.md);
+near-zero-gravity settles the shared tiny bed when it runs without the dt cases."""
 REFUSED = {name for name, case in ST.CASES.items() if case.expect == "refused"}
 STABLE = [name for name in ST.CASES if name not in REFUSED]
 
@@ -29,7 +33,9 @@ def test_the_matrix_has_at_least_twelve_cases_covering_the_hard_cases():
 
 
 def stable_params():
-    return [pytest.param(n, marks=pytest.mark.physics) if n in PHYSICS else n for n in STABLE]
+    def marks(name):
+        return ([pytest.mark.physics] if name in PHYSICS else []) + ([pytest.mark.slow] if name in SLOW else [])
+    return [pytest.param(n, marks=marks(n)) for n in STABLE]
 
 
 @pytest.mark.parametrize("name", stable_params())
@@ -59,6 +65,7 @@ def test_case_is_refused_up_front_naming_the_key(name):
 
 
 @pytest.mark.physics
+@pytest.mark.slow
 def test_energy_drift_is_first_order_in_dt():
     out = ST.run_case("elastic-gas", quick=True)
     drifts, ratios = out.details["drifts"], out.details["ratios"]
