@@ -154,7 +154,11 @@ def gather(paths: Sequence[PathLike]) -> "Collection":
     cases = {}
     for r in runs:
         cases.setdefault(r.case, []).append(r)
-    results = [fit_case(name, sorted(rs, key=lambda r: r.seed)) for name, rs in sorted(cases.items())]
+    def order(item):  # by depth, then h/h_b, as the study's tables
+        name, rs = item
+        return rs[0].scene.bed.depth_over_dL, rs[0].scene.blade.height_ratio, name
+
+    results = [fit_case(name, sorted(rs, key=lambda r: r.seed)) for name, rs in sorted(cases.items(), key=order)]
     return Collection(runs, results, pending, scaling(results), scaling(results, shape_ok=False))
 
 
