@@ -74,6 +74,10 @@ def request_from_args(args) -> dict:
 
 
 def make_executor(args):
+    for flag in ("workers", "threads", "dask_local"):
+        value = getattr(args, flag)
+        if value is not None and value < 1:
+            raise UsageError(f"--{flag.replace('_', '-')} must be at least 1, got {value}")
     if args.dask_scheduler and args.dask_local:
         raise UsageError("give either --dask-scheduler ADDRESS or --dask-local N, not both")
     if args.dask_scheduler or args.dask_local:
@@ -98,7 +102,9 @@ def run(args) -> int:
     request, base = request_from_args(args)
     plan = make_plan(request, base, name=request["name"])
     if args.dry_run:
-        status = prepare_sweep(plan, out)
+        from bladeseg.sweep.runner import SweepLock
+        with SweepLock(out):  # it writes the plan and the status table: not under a running driver
+            status = prepare_sweep(plan, out)
         steps, seconds = estimate(plan, status)
         for r in plan.runs:
             print(f"{r.id}: {r.scene.summary()}")

@@ -44,6 +44,9 @@ from bladeseg.errors import RunError
 __all__ = ["LOCK_FILE", "RunLock", "holding", "holding_for", "lock_run_dir", "set_command", "current_command",
            "held_here"]
 
+ALLOW_UNLOCKED_ENV = "BLADESEG_ALLOW_UNLOCKED"
+"""Set to 1 to run without a lock where the file system has no flock (the user ensures one writer)."""
+
 LOCK_FILE = ".lock"
 _command: Optional[str] = None
 _held: "weakref.WeakValueDictionary[str, RunLock]" = weakref.WeakValueDictionary()
@@ -130,9 +133,14 @@ class RunLock:
             if err.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
                 raise RunError(f"{self.run_dir} is being written by {_describe(self._holder_soon())}; "
                                f"wait for it or stop it") from None
-            # a file system without flock (some network mounts): say so, do not refuse
-            warnings.warn(f"{self.path}: cannot lock the run directory ({err.strerror}); make sure no "
-                          f"other bladeseg process writes it", RuntimeWarning, stacklevel=2)
+            # a file system without flock (some network mounts): refuse unless told the user
+            # makes sure of one writer (under a sweep, a warning would end in a log nobody reads)
+            if os.environ.get(ALLOW_UNLOCKED_ENV) != "1":
+                raise RunError(f"cannot lock the run directory {self.run_dir} ({err.strerror}): its file "
+                               f"system does not support flock; use a local or flock-capable file system, "
+                               f"or set {ALLOW_UNLOCKED_ENV}=1 if you make sure one process writes it") from None
+            warnings.warn(f"{self.path}: cannot lock the run directory ({err.strerror}); {ALLOW_UNLOCKED_ENV}=1: "
+                          f"make sure no other bladeseg process writes it", RuntimeWarning, stacklevel=2)
             return self
         self.fd, self.pid = fd, os.getpid()
         _held[_key(self.run_dir)] = self

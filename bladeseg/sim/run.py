@@ -256,7 +256,11 @@ class Run(RunTables, RunFrames):
         """Measure the state as the record of pass ``n`` and fire the pass-end writers."""
         record = measure_record(self.scene, self.engine, n, self.blade_start_step, wall_seconds, steps)
         self.passes_done = n
+        # Like a step: a second signal while the pass-end writers run must not checkpoint pass n
+        # before all of them have written it (the previous checkpoint is kept instead).
+        self._in_step = True
         self.fire(self.moment("pass"), record)
+        self._in_step = False
         return record.row
 
     def checkpoint(self):

@@ -163,14 +163,24 @@ def gather(paths: Sequence[PathLike]) -> "Collection":
 
 
 def _check_same_scene(case: str, runs: list):
-    def key(s):
-        return (s.bed.depth_over_dL, s.blade.height_ratio, s.blade.speed, s.bed.d_large, s.bed.d_small,
-                s.bed.large_fraction)
-    first = runs[0]
+    """A case's runs may differ only in seed (and what a resume may change: run
+    length, output cadence, backend, threads): any other scene key differing means
+    two different cases under one name, which pooling would silently mix."""
+    from bladeseg.sim.resume_checks import flatten, scene_physics
+
+    def physics(run):
+        d = flatten(scene_physics(run.scene.to_dict()))
+        d.pop("seed", None)
+        return d
+
+    first = physics(runs[0])
     for r in runs[1:]:
-        if not np.allclose(key(r.scene), key(first.scene), rtol=1e-12, atol=0):
-            raise RunError(f"case {case!r}: {first.path} and {r.path} differ in h/d_L, h/h_b, v_b or the "
-                           f"bed's sizes; a case's runs may differ only in seed")
+        other = physics(r)
+        changed = sorted(k for k in set(first) | set(other) if first.get(k) != other.get(k))
+        if changed:
+            raise RunError(f"case {case!r}: {runs[0].path} and {r.path} differ in {', '.join(changed[:5])}"
+                           f"{' ...' if len(changed) > 5 else ''}; a case's runs may differ only in seed "
+                           f"(collect them as separate cases, e.g. from separate sweeps)")
 
 
 def fit_case(case: str, runs: list) -> CaseResult:

@@ -183,6 +183,23 @@ def case_sources(request: dict, base: Path) -> list:
     return sources
 
 
+STRING_KEYS = ("name", "study", "protocol")
+LIST_KEYS = ("presets", "scenes", "set")
+
+
+def check_types(request: dict) -> None:
+    """Each sweep key has the type it takes (a string, a list of strings), so a
+    file's ``presets = "tiny"`` is not read as five one-letter presets."""
+    for key in STRING_KEYS:
+        v = request.get(key)
+        if v is not None and not isinstance(v, str):
+            raise ConfigError(f"{key} must be a string, got {v!r}")
+    for key in LIST_KEYS:
+        v = request.get(key)
+        if v is not None and not (isinstance(v, (list, tuple)) and all(isinstance(x, str) for x in v)):
+            raise ConfigError(f"{key} must be a list of strings (e.g. {key} = [\"...\"]), got {v!r}")
+
+
 def make_plan(request: dict, base: Path = Path("."), name: Optional[str] = None) -> SweepPlan:
     """Expand a request (keys of :data:`SWEEP_KEYS` and ``grid``) into runs.
 
@@ -191,6 +208,7 @@ def make_plan(request: dict, base: Path = Path("."), name: Optional[str] = None)
     unknown = sorted(set(request) - set(SWEEP_KEYS) - {"grid"})
     if unknown:
         raise ConfigError(f"unknown sweep key(s) {', '.join(unknown)} (known: {', '.join(SWEEP_KEYS)}, grid)")
+    check_types(request)
     protocol = request.get("protocol") or ("reduced" if request.get("study") else "study")
     try:
         protocol_sets = list(protocol_overrides(protocol))

@@ -61,9 +61,9 @@ class SweepLock:
 def estimate(plan: SweepPlan, status: StatusTable, rate: Optional[float] = None) -> tuple:
     """(particle-steps left, seconds left on 2 CPU cores) from the scenes' sizes
     and ``rate`` (particle-steps/s per run; default: the measured CPU rates of
-    :func:`bladeseg.cli.presets.estimated_rate`)."""
-    from bladeseg.cli.presets import estimated_rate
+    :func:`bladeseg.config.resources.estimated_rate`)."""
     from bladeseg.config import estimate_cost, estimate_counts
+    from bladeseg.config.resources import estimated_rate
     steps = seconds = 0.0
     for run in plan.runs:
         row = status.rows[run.id]
@@ -89,9 +89,9 @@ def prepare_sweep(plan: SweepPlan, out: Path) -> StatusTable:
     status = StatusTable(out, plan)
     for run in plan.runs:
         row = status.rows[run.id]
-        _, last = run_dir_progress(out / run.dir)
+        checkpointed, last = run_dir_progress(out / run.dir)
         row["passes_done"] = max(last, 0)
-        if last >= run.scene.run.passes:
+        if checkpointed >= run.scene.run.passes and last >= run.scene.run.passes:
             row["state"] = "done"
         elif row["state"] == "done":  # recorded done but the run directory says otherwise
             row["state"] = "queued"

@@ -56,6 +56,13 @@ class StatusTable:
         return rows
 
     def _merge(self, rows):
+        try:
+            self._merge_rows(rows)
+        except (TypeError, ValueError, KeyError) as err:
+            raise DamagedFileError(f"{self.path} holds a value that is not what its column takes ({err}); remove "
+                                   f"it to rebuild the status from the run directories") from None
+
+    def _merge_rows(self, rows):
         for old in rows:
             row = self.rows.get(old["id"])
             if row is None:

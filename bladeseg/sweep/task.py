@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 from typing import Callable, Optional
 
-__all__ = ["task_spec", "run_task", "run_dir_progress", "LOGS_DIR"]
+__all__ = ["task_spec", "run_task", "run_dir_progress", "complete", "LOGS_DIR"]
 
 LOGS_DIR = "logs"
 EXIT_INTERRUPTED = 130
@@ -37,15 +37,30 @@ def task_spec(sweep_dir: Path, run, *, threads: Optional[int] = None, arch: Opti
 
 
 def run_dir_progress(run_dir: Path) -> tuple:
-    """(has_checkpoint, passes recorded in metrics.csv or -1 when it has none)."""
-    from bladeseg.io.checkpoint import CHECKPOINT_FILE
+    """(passes the checkpoint holds, passes recorded in metrics.csv); -1 for none.
+
+    A run is complete only when its checkpoint holds the last pass: metrics.csv
+    gets a pass's line before the other pass-end writers and the checkpoint, so a
+    run killed between them has every metrics line and is not finished."""
+    from bladeseg.io.checkpoint import CHECKPOINT_FILE, read_checkpoint
     from bladeseg.io.metrics import read_metrics
-    has_ck = (run_dir / CHECKPOINT_FILE).exists()
     try:
         rows = read_metrics(run_dir) if (run_dir / "metrics.csv").exists() else []
     except ValueError:
         rows = []
-    return has_ck, (int(rows[-1]["pass"]) if rows else -1)
+    checkpointed = -1
+    if (run_dir / CHECKPOINT_FILE).exists():
+        try:
+            checkpointed = int(read_checkpoint(run_dir / CHECKPOINT_FILE)[0]["passes_done"])
+        except (ValueError, KeyError, TypeError, OSError):
+            checkpointed = -1  # damaged: resume says why
+    return checkpointed, (int(rows[-1]["pass"]) if rows else -1)
+
+
+def complete(run_dir: Path, passes: int) -> bool:
+    """The run holds all ``passes``: its checkpoint and its metrics reached them."""
+    checkpointed, recorded = run_dir_progress(run_dir)
+    return checkpointed >= passes and recorded >= passes
 
 
 def _die_with_parent():  # pragma: no cover - runs in the child
@@ -92,9 +107,8 @@ def run_task(spec: dict, on_start: Optional[Callable] = None) -> dict:
     sweep_dir = Path(spec["sweep_dir"])
     run_dir = sweep_dir / spec["dir"]
     result = {"id": spec["id"], "host": socket.gethostname(), "rc": 0, "wall_seconds": 0.0, "error": ""}
-    _, last_pass = run_dir_progress(run_dir)
-    if last_pass >= spec["passes"]:
-        return {**result, "state": "done", "passes_done": last_pass}
+    if complete(run_dir, spec["passes"]):
+        return {**result, "state": "done", "passes_done": run_dir_progress(run_dir)[1]}
     logs = sweep_dir / LOGS_DIR
     logs.mkdir(parents=True, exist_ok=True)
     log = logs / f"{spec['id']}.log"
@@ -115,7 +129,7 @@ def run_task(spec: dict, on_start: Optional[Callable] = None) -> dict:
     wall = time.perf_counter() - t0
     _, last_pass = run_dir_progress(run_dir)
     result.update(rc=rc, wall_seconds=wall, passes_done=max(last_pass, 0))
-    if rc == 0 and last_pass >= spec["passes"]:
+    if rc == 0 and complete(run_dir, spec["passes"]):
         return {**result, "state": "done"}
     if rc in (EXIT_INTERRUPTED, -signal.SIGINT, -signal.SIGTERM, 128 + signal.SIGTERM, 128 + signal.SIGHUP):
         return {**result, "state": "queued", "error": "interrupted; continues from its checkpoint"}

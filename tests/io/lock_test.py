@@ -118,3 +118,24 @@ def test_a_process_is_not_locked_out_of_a_directory_it_holds(tmp_path, capsys):
         assert lock.held
     finally:
         lock.release()
+
+
+def test_a_file_system_without_flock_is_refused_unless_allowed(tmp_path, monkeypatch):
+    """Where flock fails (ENOLCK: some network mounts) the lock refuses, since a warning in a
+    sweep worker's log protects nothing; BLADESEG_ALLOW_UNLOCKED=1 runs unlocked with a warning."""
+    import errno
+    import fcntl as real_fcntl
+    from bladeseg.io import lock as lock_module
+
+    def no_flock(fd, op):
+        if op & real_fcntl.LOCK_EX:
+            raise OSError(errno.ENOLCK, "No locks available")
+        return real_fcntl.flock(fd, op)
+
+    monkeypatch.setattr(lock_module.fcntl, "flock", no_flock)
+    monkeypatch.delenv(lock_module.ALLOW_UNLOCKED_ENV, raising=False)
+    with pytest.raises(RunError, match="does not support flock.*BLADESEG_ALLOW_UNLOCKED=1"):
+        RunLock(tmp_path / "run", create=True).acquire()
+    monkeypatch.setenv(lock_module.ALLOW_UNLOCKED_ENV, "1")
+    with pytest.warns(RuntimeWarning, match="cannot lock"):
+        RunLock(tmp_path / "run2", create=True).acquire()

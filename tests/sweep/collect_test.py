@@ -285,6 +285,10 @@ def test_runs_of_one_case_must_share_the_scene_and_not_repeat_a_seed(tmp_path):
     with pytest.raises(RunError, match="are both case 'c' seed 0"):
         gather([tmp_path / "a", tmp_path / "c"])
     assert len(gather([tmp_path / "a", tmp_path / "a"]).runs) == 1    # the same directory twice is one run
+    # any other physics differing (here the friction) is two cases under one name, not two seeds
+    write_run(tmp_path / "d", case_scene("c", 2.0, 2.5, 0.4, seed=1).with_overrides(["contact.friction=0.1"]), Y)
+    with pytest.raises(RunError, match="differ in contact.friction"):
+        gather([tmp_path / "a", tmp_path / "d"])
 
 
 def test_tables_as_pandas_frames(study, tmp_path):

@@ -197,3 +197,48 @@ def test_killed_sweep_rerun_loses_and_repeats_nothing(tmp_path):
 def test_keys_beyond_the_study_grid_work_the_same_way(key, values, attr):
     plan = plan_of(presets=["tiny"], grid={key: values})
     assert [attr(r.scene) for r in plan.runs] == [float(v) for v in values]
+
+
+def test_every_metrics_line_without_the_final_checkpoint_is_not_done(tmp_path):
+    """metrics.csv gets a pass's line before the checkpoint: a run killed between them has all
+    its lines but is not finished, and must be continued, not marked done."""
+    from bladeseg.sweep.task import complete
+    plan = plan_of(presets=["tiny"], seeds=1, passes=2)
+    run_dir = tmp_path / "runs" / "tiny_s0"
+    run_dir.mkdir(parents=True)
+    (run_dir / "metrics.csv").write_text("pass,Y_CM\n0,0.1\n1,0.2\n2,0.3\n")
+    assert not complete(run_dir, 2)
+    assert prepare_sweep(plan, tmp_path).rows["tiny_s0"]["state"] == "queued"
+
+
+@pytest.mark.parametrize("text, expected", [
+    ('[sweep]\npresets = "tiny"', "presets must be a list of strings"),
+    ('[sweep]\npresets = 3', "presets must be a list of strings"),
+    ('[sweep]\npresets = [{a = 1}]', "presets must be a list of strings"),
+    ('[sweep]\nscenes = 3', "scenes must be a list of strings"),
+    ('[sweep]\npresets = ["tiny"]\nprotocol = ["x"]', "protocol must be a string"),
+    ('[sweep]\npresets = ["tiny"]\nset = "seed=3"', "set must be a list of strings"),
+])
+def test_sweep_file_values_of_the_wrong_type_give_one_line(tmp_path, capsys, text, expected):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    rc = main(["sweep", str(f), "--out", str(tmp_path / "s"), "--dry-run"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and expected in err, err
+
+
+@pytest.mark.parametrize("flags", [["--workers", "0"], ["--threads", "0"], ["--dask-local", "0"]])
+def test_executor_sizes_below_one_are_refused(tmp_path, capsys, flags):
+    rc = main(["sweep", "--preset", "tiny", "--out", str(tmp_path / "s"), *flags])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "must be at least 1" in err and not (tmp_path / "s" / "runs").exists()
+
+
+def test_a_damaged_status_table_names_itself(tmp_path):
+    from bladeseg.errors import DamagedFileError
+    plan = plan_of(presets=["tiny"], seeds=1, passes=2)
+    prepare_sweep(plan, tmp_path)
+    text = (tmp_path / "status.csv").read_text().replace(",queued,0,", ",queued,abc,")
+    (tmp_path / "status.csv").write_text(text)
+    with pytest.raises(DamagedFileError, match="status.csv"):
+        StatusTable(tmp_path, plan)
