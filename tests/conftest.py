@@ -1,8 +1,9 @@
 """One Taichi runtime for the whole test session, on the backend and precision
 given on the command line (default cpu, f64, 2 threads)::
 
-    python3 -m pytest -q -n 2                             # everything, f64, two workers
-    python3 -m pytest -q -n 2 -m physics --precision f32  # the physics checks in f32
+    python3 -m pytest -q -n 2 -m "not long"                             # CI's set, f64, two workers
+    python3 -m pytest -q -n 2 -m "physics and not long" --precision f32  # the physics checks in f32
+    python3 -m pytest -q -n 2 -m long                                   # the longest cases (about 10 min)
     python3 -m pytest -q -m "not slow"                    # skip the long cases
 
 CI (``.ci/run``) runs the first command, then the second. With ``-n`` (pytest-xdist)
@@ -28,6 +29,8 @@ def pytest_addoption(parser):
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "slow: long cases (whole runs, subprocesses); CI runs them too")
+    config.addinivalue_line("markers", "long: beyond CI's time budget (the hard-case matrix's longest cases, many "
+                                       "random kills, fuzzed scenes run for real); run them with -m long")
     config.addinivalue_line("markers", "physics: checks against analytic results or conservation laws, "
                                        "run in f64 and in f32")
     from bladeseg import runtime

@@ -37,8 +37,9 @@ class Executor:
 
 def default_local_layout(cpus: Optional[int] = None) -> tuple:
     """(workers, threads per run) for this machine: one single-threaded run per
-    core (measured on 2 cores, docs/sweeps.md: two single-threaded runs side by
-    side give more aggregate particle-steps/s than one two-threaded run)."""
+    core. Measured on 2 cores (docs/measurements/2026-12-17-sweep-layout.md):
+    two single-threaded runs side by side give 1.42x the aggregate blade-phase
+    particle-steps/s of one two-threaded run at a time (1.55x in whole wall time)."""
     if cpus is None:
         cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     return max(1, int(cpus)), 1

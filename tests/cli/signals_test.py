@@ -73,6 +73,9 @@ def test_sigterm_and_sighup_checkpoint_and_a_second_writer_is_refused(tmp_path):
                                stderr=subprocess.PIPE, text=True)
     try:
         wait_for(out / "run.log", f"pass {meta['passes_done'] + 1:4d}:", resumed)
+        deadline = time.time() + 60  # the resumed run has checkpointed a later pass (not only logged it)
+        while checkpoint_meta(out)["step"] <= stopped_at and resumed.poll() is None and time.time() < deadline:
+            time.sleep(0.1)
         code, err = stop(resumed, signal.SIGHUP)
     finally:
         if resumed.poll() is None:

@@ -259,7 +259,7 @@ def valid_scene_files(draw, precision):
     return toml_text(data).encode("utf-8"), data
 
 
-@pytest.mark.slow
+@pytest.mark.long
 @settings(max_examples=examples(3))
 @given(data=st.data())
 def test_valid_fuzzed_scene_files_run_to_their_first_record(tmp_path, capsys, precision, data):

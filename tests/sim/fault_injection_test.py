@@ -130,7 +130,7 @@ def test_a_run_killed_at_random_moments_resumes_to_the_uninterrupted_result(refe
         killed_then_resumed(reference, tmp_path / f"trial{k}", when)
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_many_random_kills_resume_to_the_uninterrupted_result(reference, tmp_path):
     for k, when in enumerate(kill_times(8, 1212, reference)):
         killed_then_resumed(reference, tmp_path / f"trial{k}", when)

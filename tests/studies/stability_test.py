@@ -34,7 +34,7 @@ def test_the_matrix_has_at_least_twelve_cases_covering_the_hard_cases():
 
 def stable_params():
     def marks(name):
-        return ([pytest.mark.physics] if name in PHYSICS else []) + ([pytest.mark.slow] if name in SLOW else [])
+        return ([pytest.mark.physics] if name in PHYSICS else []) + ([pytest.mark.long] if name in SLOW else [])
     return [pytest.param(n, marks=marks(n)) for n in STABLE]
 
 
