@@ -3,7 +3,7 @@ given on the command line (default cpu, f64, 2 threads)::
 
     python3 -m pytest -q -n 2 -m "not long"                             # CI's set, f64, two workers
     python3 -m pytest -q -n 2 -m "physics and not long" --precision f32  # the physics checks in f32
-    python3 -m pytest -q -n 2 -m long                                   # the longest cases (about 10 min)
+    python3 -m pytest -q -n 2 -m long                                   # the cases beyond CI's time budget
     python3 -m pytest -q -m "not slow"                    # skip the long cases
 
 CI (``.ci/run``) runs the first command, then the second. With ``-n`` (pytest-xdist)
