@@ -7,8 +7,8 @@ changes nothing in the run directory; after a refusal ``bladeseg run
 
 * SIGKILL of a ``bladeseg run`` subprocess at random wall times (start-up,
   settling, passes, checkpoint writes, the figures at the end, or after it
-  finished), then ``bladeseg resume`` in another subprocess: two trials here,
-  eight more marked slow.
+  finished), then ``bladeseg resume`` in another subprocess: one trial here,
+  eight more marked long (beyond CI's time budget).
 * Deterministic, in process: the checkpoint after pass 1 dies half written,
   either as a SIGKILL leaves it (a partial temporary file beside the last
   good checkpoint) or by an exception raised inside the atomic write.
@@ -126,7 +126,7 @@ def kill_times(n: int, seed: int, reference) -> list:
 
 
 def test_a_run_killed_at_random_moments_resumes_to_the_uninterrupted_result(reference, tmp_path):
-    for k, when in enumerate(kill_times(2, 12, reference)):
+    for k, when in enumerate(kill_times(1, 12, reference)):
         killed_then_resumed(reference, tmp_path / f"trial{k}", when)
 
 

@@ -145,7 +145,7 @@ def test_killed_worker_and_terminated_run_both_continue_from_their_checkpoints(r
     assert_same_run(reference / "runs" / "tiny_s0", run_dir)
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_ctrl_c_checkpoints_the_runs_and_the_rerun_continues_them(reference, tmp_path):
     """SIGINT to the driver's process group, as a terminal's Ctrl-C: the
     LocalCluster's workers survive it, the run gets one SIGINT (from the

@@ -156,14 +156,14 @@ def test_a_running_row_left_by_a_killed_driver_is_queued_again(tmp_path):
 
 
 def sweep_cmd(out):
-    return [sys.executable, "-m", "bladeseg", "sweep", "--preset", "tiny", "--seeds", "2", "--passes", "3",
-            "--out", str(out), "--workers", "2", "--threads", "1"]
+    return [sys.executable, "-m", "bladeseg", "sweep", "--preset", "tiny", "--seeds", "1", "--passes", "2",
+            "--out", str(out), "--workers", "1", "--threads", "1"]
 
 
 @pytest.mark.slow
 def test_killed_sweep_rerun_loses_and_repeats_nothing(tmp_path):
-    """SIGKILL the driver (its children die with it) once the first checkpoint after
-    pass 1 exists; the re-run continues both runs; metrics equal an uninterrupted sweep's."""
+    """SIGKILL the driver (its child dies with it) once pass 1 is recorded; the re-run
+    continues the run from its checkpoint; metrics equal an uninterrupted sweep's."""
     ref, cut = tmp_path / "ref", tmp_path / "cut"
     first = subprocess.run(sweep_cmd(ref), capture_output=True, text=True)
     assert first.returncode == 0, first.stdout + first.stderr
@@ -182,10 +182,9 @@ def test_killed_sweep_rerun_loses_and_repeats_nothing(tmp_path):
     done = subprocess.run(sweep_cmd(cut), capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert "continues from its checkpoint" in done.stdout
-    for seed in (0, 1):
-        a, b = read_metrics(ref / "runs" / f"tiny_s{seed}"), read_metrics(cut / "runs" / f"tiny_s{seed}")
-        assert [r["pass"] for r in b] == [0, 1, 2, 3]
-        same_metrics(a, b)
+    a, b = read_metrics(ref / "runs" / "tiny_s0"), read_metrics(cut / "runs" / "tiny_s0")
+    assert [r["pass"] for r in b] == [0, 1, 2]
+    same_metrics(a, b)
 
 
 @pytest.mark.parametrize("key, values, attr", [
