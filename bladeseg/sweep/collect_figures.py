@@ -56,12 +56,18 @@ def ycm_cases_figure(collection):
     return fig
 
 
-def collapse_figure(collection):
-    """The seed means rescaled by each case's own fit, against ``1 - exp(-N/tau)``."""
-    from bladeseg.analysis.fit import collapse
+def _fitted_cases(collection) -> list:
+    """The cases with a fit; :class:`FigureSkipped` when there is none."""
     fitted = [c for c in collection.cases if c.fit is not None]
     if not fitted:
         raise FigureSkipped("no case could be fitted")
+    return fitted
+
+
+def collapse_figure(collection):
+    """The seed means rescaled by each case's own fit, against ``1 - exp(-N/tau)``."""
+    from bladeseg.analysis.fit import collapse
+    fitted = _fitted_cases(collection)
     fig = new_figure(6.4, 4.4)
     ax = fig.add_subplot()
     top = 0.0
@@ -139,19 +145,15 @@ def tau_ratio_figure(collection):
 
 def tau_scaling_figure(collection):
     """tau against ``x`` with the through-origin line over the good fits."""
-    fitted = [c for c in collection.cases if c.fit is not None]
-    if not fitted:
-        raise FigureSkipped("no case could be fitted")
+    fitted = _fitted_cases(collection)
     fig = new_figure(6.4, 4.4)
     ax = fig.add_subplot()
     _tau_points(ax, [c.x for c in fitted], fitted, "tab:blue", None)
-    s = collection.scaling
+    x = np.linspace(0.0, 1.05 * max(c.x for c in fitted), 100)
+    s, r = collection.scaling, collection.scaling_resolved
     if s is not None and math.isfinite(s.slope):
-        x = np.linspace(0.0, 1.05 * max(c.x for c in fitted), 100)
         ax.plot(x, s.slope * x, "k-", lw=1.2, label=s.label())
-    r = collection.scaling_resolved
     if r is not None and math.isfinite(r.slope) and (s is None or r.cases != s.cases):
-        x = np.linspace(0.0, 1.05 * max(c.x for c in fitted), 100)
         ax.plot(x, r.slope * x, "k--", lw=1.0, label="every resolved tau: " + r.label())
     for c in fitted:
         ax.annotate(c.case, (c.x, c.fit.tau), textcoords="offset points", xytext=(4, 4), fontsize="x-small")
