@@ -91,6 +91,12 @@ def test_bad_requests_give_one_line(tmp_path, capsys, argv, expected):
     ('[sweep]\npresets = ["tiny"]\n[grid]\n"blade.speed" = 0.2', "non-empty lists"),
     ('[sweep]\npresets = ["tiny"]\n[gird]\n', "unknown table(s) gird"),
     ('[sweep]\npresets = ["tiny"]\npasses = -1', "passes must be a positive integer"),
+    ('[sweep]\npresets = "tiny"', "presets must be a list of strings"),
+    ('[sweep]\npresets = 3', "presets must be a list of strings"),
+    ('[sweep]\npresets = [{a = 1}]', "presets must be a list of strings"),
+    ('[sweep]\nscenes = 3', "scenes must be a list of strings"),
+    ('[sweep]\npresets = ["tiny"]\nprotocol = ["x"]', "protocol must be a string"),
+    ('[sweep]\npresets = ["tiny"]\nset = "seed=3"', "set must be a list of strings"),
 ])
 def test_bad_sweep_files_give_one_line(tmp_path, capsys, text, expected):
     f = tmp_path / "bad.toml"
@@ -208,22 +214,6 @@ def test_every_metrics_line_without_the_final_checkpoint_is_not_done(tmp_path):
     (run_dir / "metrics.csv").write_text("pass,Y_CM\n0,0.1\n1,0.2\n2,0.3\n")
     assert not complete(run_dir, 2)
     assert prepare_sweep(plan, tmp_path).rows["tiny_s0"]["state"] == "queued"
-
-
-@pytest.mark.parametrize("text, expected", [
-    ('[sweep]\npresets = "tiny"', "presets must be a list of strings"),
-    ('[sweep]\npresets = 3', "presets must be a list of strings"),
-    ('[sweep]\npresets = [{a = 1}]', "presets must be a list of strings"),
-    ('[sweep]\nscenes = 3', "scenes must be a list of strings"),
-    ('[sweep]\npresets = ["tiny"]\nprotocol = ["x"]', "protocol must be a string"),
-    ('[sweep]\npresets = ["tiny"]\nset = "seed=3"', "set must be a list of strings"),
-])
-def test_sweep_file_values_of_the_wrong_type_give_one_line(tmp_path, capsys, text, expected):
-    f = tmp_path / "bad.toml"
-    f.write_text(text)
-    rc = main(["sweep", str(f), "--out", str(tmp_path / "s"), "--dry-run"])
-    err = capsys.readouterr().err.strip()
-    assert rc == 2 and len(err.splitlines()) == 1 and expected in err, err
 
 
 @pytest.mark.parametrize("flags", [["--workers", "0"], ["--threads", "0"], ["--dask-local", "0"]])
