@@ -1,5 +1,5 @@
 """What a run shows while it works: a rich progress bar with an ETA on a
-terminal (plain, rare heartbeat lines otherwise), and ``run.log``, the one
+terminal or in a Jupyter kernel with ipywidgets (plain, rare heartbeat lines otherwise), and ``run.log``, the one
 log of a run directory (every line also shown)."""
 from __future__ import annotations
 
@@ -9,19 +9,33 @@ from datetime import datetime
 from pathlib import Path
 from typing import Optional
 
-__all__ = ["Display", "RunLog", "HEARTBEAT_SECONDS"]
+__all__ = ["Display", "RunLog", "HEARTBEAT_SECONDS", "in_jupyter_with_widgets"]
 
 HEARTBEAT_SECONDS = 300.0
 """Without a progress bar, a progress line at most this often."""
 LOG_FILE = "run.log"
 
 
+def in_jupyter_with_widgets() -> bool:
+    """A Jupyter kernel runs this process and ipywidgets is there: rich draws its
+    progress bar in a widget (without ipywidgets it would only warn)."""
+    ipython = sys.modules.get("IPython")  # not imported here: a script does not need it
+    shell = ipython.get_ipython() if ipython is not None else None
+    if shell is None or type(shell).__name__ != "ZMQInteractiveShell":
+        return False
+    try:
+        import ipywidgets  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 class Display:
-    """A rich progress bar on a terminal; plain, rare lines otherwise."""
+    """A rich progress bar on a terminal or in Jupyter; plain, rare lines otherwise."""
 
     def __init__(self, enabled: Optional[bool], console: bool):
         self.console = console
-        tty = bool(getattr(sys.stdout, "isatty", lambda: False)())
+        tty = bool(getattr(sys.stdout, "isatty", lambda: False)()) or in_jupyter_with_widgets()
         self.rich = bool(console and (tty if enabled is None else enabled))
         self.progress = None
         self.task = None
