@@ -116,8 +116,9 @@ def scene_from_dict(scene_cls: type, data: Mapping):
 
 def scene_toml_text(scene) -> str:
     """The resolved scene as TOML text (every field; unset ones as comments)."""
+    top = {f.name: f.metadata["doc"] for f in declared_fields(type(scene))}
     lines = ["# bladeseg scene, resolved: every parameter is written. SI units.",
-             *(f"{key} = {toml_scalar(getattr(scene, key))}" for key in TOP_LEVEL_KEYS)]
+             *(f"{key} = {toml_scalar(getattr(scene, key))}  # {top[key]}" for key in TOP_LEVEL_KEYS)]
     for section in SECTIONS:
         spec = getattr(scene, section)
         lines += ["", f"[{section}]"]
