@@ -1,10 +1,11 @@
 """The ``bladeseg`` command line: one parser tree, one module per subcommand.
 
-    bladeseg run (--preset NAME | SCENE.toml) [--passes N] [--set key=value ...] [--out DIR]
+    bladeseg run (--preset NAME | SCENE.toml) [--passes N | --yes] [--set key=value ...] [--out DIR]
                  [--arch ARCH] [--precision f64|f32] [--threads N] [--no-cache] [--overwrite]
                  [--frames-every DT] [--frame-size WxH] [--no-frames] [--no-movie]
     bladeseg resume RUN_DIR [--passes N] [--threads N] [--no-frames] [--no-movie]
     bladeseg presets [--rate PARTICLE_STEPS_PER_S] [--describe]
+    bladeseg scene (--preset NAME | SCENE.toml) [--set key=value ...]      (a commented scene file on stdout)
     bladeseg sweep [SWEEP.toml] [--preset NAME ...] [--study shallow|all] [--grid KEY=V1,V2 ...] [--seeds K]
                    [--set key=value ...] [--passes N] [--protocol NAME] --out DIR [--workers N] [--threads N]
                    [--dask-scheduler ADDRESS | --dask-local N] [--retry-failed] [--dry-run] [--status]
@@ -28,8 +29,9 @@ with ``movie.mp4`` in its run directory; every run ends with ``ycm.png``.
 
 Bad input gives one line on stderr (``bladeseg: error: ...``) and exit code 2;
 a failed simulation exits with 1 (its run directory keeps the last
-checkpoint); an interrupted run (Ctrl-C) exits with 130 after writing its
-checkpoint.
+checkpoint); an interrupted run exits with 128 + the signal's number after
+writing its checkpoint (130 for Ctrl-C). Every ``--help`` lists the codes,
+from :data:`bladeseg.cli.common.EXIT_CODES`.
 """
 from __future__ import annotations
 
@@ -38,30 +40,40 @@ import os
 import sys
 from typing import Optional, Sequence
 
-from bladeseg.cli.common import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE, ArgumentParser, UsageError,
-                                 one_line)
+from bladeseg.cli.common import (EXIT_BROKEN_PIPE, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE, ArgumentParser,
+                                 UsageError, one_line)
 from bladeseg.errors import SimulationError
 
 __all__ = ["main", "build_parser", "COMMAND_MODULES", "EXIT_USAGE", "EXIT_INTERRUPTED", "EXIT_FAILED",
            "UsageError"]
 
-COMMAND_MODULES = ("run", "presets", "sweep", "collect", "fit", "regions", "figures", "validate", "bench", "study",
-                   "render", "movie", "view")
+COMMAND_MODULES = ("run", "presets", "scene", "sweep", "collect", "fit", "regions", "figures", "validate", "bench",
+                   "study", "render", "movie", "view")
 """Subcommand modules in help order (``run`` registers ``run`` and ``resume``)."""
+
+
+EXAMPLES = (
+    ("bladeseg run --preset demo", "the demo: settle, 30 passes, figures and movie in outputs/demo"),
+    ("bladeseg resume outputs/demo", "continue a stopped run from its checkpoint"),
+    ("bladeseg scene --preset demo > mine.toml", "a commented scene file to edit"),
+    ("bladeseg run mine.toml --passes 5", "run it"),
+    ("bladeseg sweep --study shallow --seeds 2 --passes 30 --out outputs/shallow", "the study's shallow cases"),
+    ("bladeseg collect outputs/shallow", "their table of tau and the study's figures"),
+    ("bladeseg movie outputs/demo", "assemble a run's movie.mp4"),
+    ("bladeseg presets --describe", "the preset scenes and what each costs"),
+)
+"""The top-level help's examples: the common tasks."""
 
 
 def build_parser() -> ArgumentParser:
     ap = ArgumentParser(prog="bladeseg", description="DEM simulation of size segregation by a moving "
-                                                     "subsurface blade.")
+                                                     "subsurface blade.", examples=EXAMPLES)
     ap.add_argument("--version", action="store_true", help="print the version and exit")
-    sub = ap.add_subparsers(dest="command", parser_class=ArgumentParser)
+    sub = ap.add_subparsers(dest="command", parser_class=ArgumentParser, metavar="COMMAND",
+                            help="'bladeseg COMMAND --help' for its options")
     for name in COMMAND_MODULES:
         importlib.import_module(f"bladeseg.cli.{name}").register(sub)
     return ap
-
-
-EXIT_BROKEN_PIPE = 141
-"""128 + SIGPIPE: what a shell reports for a command whose reader went away (``| head``)."""
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bladeseg.cli.common import UsageError
+from bladeseg.cli.common import UsageError, help_handler
 
 __all__ = ["register", "run"]
 
@@ -14,10 +14,13 @@ def register(subparsers):
     from bladeseg.studies import bench
     p = subparsers.add_parser("bench", help="benchmarks: 'bladeseg bench engine --help'",
                               description="Benchmarks: 'bladeseg bench engine [options]'.")
-    p.set_defaults(handler=run, benchmark=None)
-    which = p.add_subparsers(dest="benchmark", metavar="engine")
+    p.set_defaults(handler=help_handler(p), benchmark=None)
+    which = p.add_subparsers(dest="benchmark", metavar="BENCHMARK",
+                             help="'bladeseg bench BENCHMARK --help' for its options")
     e = which.add_parser("engine", help="blade-phase throughput on the study's shallow scene",
-                         description=bench.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+                         description=bench.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+                         examples=(("bladeseg bench engine --steps 500 --threads 1,2",
+                                    "f64 and f32 on 1 and 2 threads"),))
     e.add_argument("--scene", choices=sorted(bench.SCENES), default="paper")
     e.add_argument("--steps", type=int, default=2000, help="timed blade-phase steps per configuration")
     e.add_argument("--arch", default="cpu")
@@ -39,8 +42,6 @@ def register(subparsers):
 
 def run(args) -> int:
     from bladeseg.studies import bench
-    if args.benchmark != "engine":
-        raise UsageError("name a benchmark: bladeseg bench engine [options]")
     if args.set and args.lammps:
         raise UsageError("--set changes the scene; the LAMMPS peer runs only its own scenes: drop --lammps")
     lammps = None

@@ -26,8 +26,11 @@ OUT_DIR = "collect"
 def register(subparsers):
     description = ("the study's results from a sweep or run directories: a table of every case (tau, Y_max, "
                    "their errors and spread over seeds) and the study's figures")
-    p = subparsers.add_parser("collect", help=description, description=description)
-    p.add_argument("paths", nargs="+", metavar="SWEEP_DIR|RUN_DIR")
+    p = subparsers.add_parser("collect", help=description, description=description,
+                              examples=(("bladeseg collect outputs/shallow", "a sweep folder"),
+                                        ("bladeseg collect outputs/demo outputs/mine", "run directories")))
+    p.add_argument("paths", nargs="+", metavar="SWEEP_DIR|RUN_DIR",
+                   help="one sweep folder (bladeseg sweep --out), or run directories")
     p.add_argument("--out", help=f"where the tables and figures go (default: SWEEP_DIR/{OUT_DIR}, or "
                                  f"{OUT_DIR}/ in the run directories' common parent)")
     p.add_argument("--format", default="png,svg", help="comma-separated figure formats of png, svg, pdf "

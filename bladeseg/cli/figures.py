@@ -23,8 +23,11 @@ def register(subparsers):
     from bladeseg.viz.figures_base import FORMATS
     from bladeseg.viz.figures import FIGURE_NAMES
     description = "draw a run's figures (Y_CM, profiles, flow) into RUN_DIR/figures/ as PNG and SVG"
-    p = subparsers.add_parser("figures", help=description, description=description)
-    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    p = subparsers.add_parser("figures", help=description, description=description,
+                              examples=(("bladeseg figures outputs/demo", "every figure of the demo"),
+                                        ("bladeseg figures outputs/demo outputs/mine", "and Y_CM(N) of both")))
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run directories (several: also one "
+                                                                  "comparison of their Y_CM(N))")
     p.add_argument("--format", default="png,svg", help=f"comma-separated formats of {', '.join(FORMATS)} "
                                                         f"(default png,svg)")
     p.add_argument("--only", nargs="+", metavar="NAME", choices=FIGURE_NAMES,

@@ -10,7 +10,7 @@ __all__ = ["register", "run"]
 
 def register(subparsers):
     p = subparsers.add_parser("fit", help="refit Y_CM(N) of a run, write fit.json and ycm.png")
-    p.add_argument("run_dir")
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a run directory (holds metrics.csv)")
     p.set_defaults(handler=run)
 
 

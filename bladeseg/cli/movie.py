@@ -20,8 +20,11 @@ __all__ = ["register", "run"]
 
 def register(subparsers):
     description = "assemble RUN_DIR/movie.mp4 from the run's frames (or its snapshots)"
-    p = subparsers.add_parser("movie", help=description, description=description)
-    p.add_argument("run_dir")
+    p = subparsers.add_parser("movie", help=description, description=description,
+                              examples=(("bladeseg movie outputs/demo", "RUN_DIR/movie.mp4 from its frames"),
+                                        ("bladeseg movie outputs/demo --from snapshots --gif", "from the snapshots, "
+                                                                                              "and a GIF")))
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a run directory (with frames/ or snapshots/)")
     p.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20)")
     p.add_argument("--size", help="WIDTHxHEIGHT of the movie (default: the frames' size)")
     p.add_argument("--gif", action="store_true", help="also write movie.gif")

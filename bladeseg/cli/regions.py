@@ -39,7 +39,7 @@ RULES = ("run window", "largest bump", "whole bed", "fixed L_z/20, L_z/10")
 def register(subparsers):
     p = subparsers.add_parser("regions", help="Y_CM(N) of a run recomputed from its snapshots under four "
                                               "blade-region rules, each fitted")
-    p.add_argument("run_dir")
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a run directory with its per-pass snapshots")
     p.add_argument("--json", action="store_true", help=f"also write RUN_DIR/{REGIONS_FILE}")
     p.set_defaults(handler=run)
 

@@ -23,8 +23,10 @@ __all__ = ["register", "run", "run_dir_arg"]
 
 def register(subparsers):
     p = subparsers.add_parser("render", help="re-render a run's saved snapshots into RUN_DIR/renders",
-                              description="re-render a run's saved snapshots into RUN_DIR/renders")
-    p.add_argument("run_dir")
+                              description="re-render a run's saved snapshots into RUN_DIR/renders",
+                              examples=(("bladeseg render outputs/demo --pass 30", "the last pass of the demo"),
+                                        ("bladeseg render outputs/demo --mode perspective --color-by speed", "")))
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a run directory (its snapshots/ are rendered)")
     p.add_argument("--pass", dest="passes", type=int, action="append", metavar="N",
                    help="pass to render (repeatable; default: every saved pass)")
     p.add_argument("--mode", default="side", choices=MODES)

@@ -1,11 +1,29 @@
-"""``bladeseg run`` and ``bladeseg resume``: drive a scene, or continue a run."""
+"""``bladeseg run`` and ``bladeseg resume``: drive a scene, or continue a run.
+
+Both print the estimated wall time before the passes start
+(:mod:`bladeseg.cli.estimate`); ``run`` refuses an estimate over an hour
+unless ``--passes`` or ``--yes`` says the user means it."""
 from __future__ import annotations
 
 from pathlib import Path
 
 from bladeseg.cli.common import UsageError, add_numerics_flags, add_scene_flags, load_scene, parse_size, start_runtime
 
-__all__ = ["register", "run", "resume"]
+__all__ = ["register", "run", "resume", "RUN_EXAMPLES", "RESUME_EXAMPLES"]
+
+RUN_EXAMPLES = (
+    ("bladeseg run --preset demo", "the demo: about 5 min on 2 cores, outputs/demo"),
+    ("bladeseg run --preset tiny --passes 3 --out outputs/smoke", "a smoke run in seconds"),
+    ("bladeseg scene --preset demo > mine.toml", "a commented scene file to edit, then:"),
+    ("bladeseg run mine.toml --set blade.speed=0.2", "run it, with one key changed"),
+    ("bladeseg run --preset h5.7-r2.5 --passes 2", "two passes of a study case (about 30 min)"),
+    ("bladeseg run --preset h11-r5 --yes", "all 10 passes of a deep case, 1.9 h each (a run estimated over "
+                                           "an hour needs --passes N or --yes)"),
+)
+RESUME_EXAMPLES = (
+    ("bladeseg resume outputs/demo", "continue to the run's own run.passes"),
+    ("bladeseg resume outputs/demo --passes 60", "continue to 60 passes in all"),
+)
 
 
 def frame_flags(p):
@@ -67,9 +85,15 @@ def record_overrides(args) -> list:
 
 
 def register(subparsers):
-    p = subparsers.add_parser("run", help="settle (cached), drive the blade, record every pass")
+    p = subparsers.add_parser("run", help="settle (cached), drive the blade, record every pass",
+                              description="Settle the bed (cached), drive the blade, record every pass into the "
+                                          "run directory. Prints the estimated wall time first; a run estimated "
+                                          "over an hour starts only with --passes N or --yes.",
+                              examples=RUN_EXAMPLES)
     add_scene_flags(p)
     p.add_argument("--passes", type=int, help="number of passes (overrides run.passes)")
+    p.add_argument("--yes", action="store_true", help="run the scene's run.passes even when the estimate is "
+                                                      "over an hour")
     p.add_argument("--out", help="run directory (default outputs/<scene name>)")
     p.add_argument("--no-cache", action="store_true", help="settle afresh, do not read or write the bed cache")
     p.add_argument("--overwrite", action="store_true", help="replace a run already in the run directory")
@@ -81,8 +105,11 @@ def register(subparsers):
     add_numerics_flags(p)
     p.set_defaults(handler=run)
 
-    p = subparsers.add_parser("resume", help="continue a stopped or killed run from its checkpoint")
-    p.add_argument("run_dir")
+    p = subparsers.add_parser("resume", help="continue a stopped or killed run from its checkpoint",
+                              description="Continue a stopped or killed run from its checkpoint, exactly; "
+                                          "prints the estimated wall time of the passes left.",
+                              examples=RESUME_EXAMPLES)
+    p.add_argument("run_dir", metavar="RUN_DIR", help="the run directory (holds scene.toml and checkpoint.npz)")
     p.add_argument("--passes", type=int, help="new total number of passes")
     frame_flags(p)
     add_numerics_flags(p)
@@ -103,11 +130,24 @@ def run(args) -> int:
     from bladeseg.sim.run import Run
     args.set = list(getattr(args, "set", None) or []) + record_overrides(args)
     scene = load_scene(args)
+    announce(scene, args)  # before anything is created: a refusal leaves nothing behind
     start_runtime(scene.numerics)  # before anything builds Taichi fields
     progress = False if args.no_progress else None
     run = Run.create(scene, args.out, use_cache=not args.no_cache, overwrite=args.overwrite,
                      progress=progress, frames=frame_options(args))
     return drive(run, args)
+
+
+def announce(scene, args):
+    """Print the run's estimate; refuse (:class:`UsageError`) one over an hour
+    that neither ``--passes`` nor ``--yes`` asked for."""
+    from bladeseg.cli.estimate import bed_is_cached, confirmation_refusal, run_estimate
+    cached = not args.no_cache and bed_is_cached(scene)
+    estimate = run_estimate(scene, settled="the settled bed is cached" if cached else "")
+    refusal = confirmation_refusal(estimate, passes_given=args.passes is not None, confirmed=args.yes)
+    if refusal:
+        raise UsageError(f"{scene.name}: {refusal}")
+    print(f"bladeseg run {scene.name}: {estimate.line()}", flush=True)
 
 
 def drive(run, args) -> int:
@@ -134,4 +174,12 @@ def resume(args) -> int:
     start_runtime(scene.numerics)
     run = Run.resume(args.run_dir, passes=args.passes, numerics=numerics or None,
                      progress=False if args.no_progress else None, frames=frame_options(args))
+    try:  # the run is settled (or was, by a resume of a run stopped while settling): its passes are left
+        from bladeseg.cli.estimate import run_estimate
+        left = max(run.scene.run.passes - run.passes_done, 0)
+        estimate = run_estimate(run.scene, left, settled="settled already")
+        run.log(f"bladeseg resume {run.scene.name}: {estimate.line()}")
+    except BaseException:
+        run.close()
+        raise
     return drive(run, args)

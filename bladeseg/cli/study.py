@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from bladeseg.cli.common import UsageError
+from bladeseg.cli.common import UsageError, help_handler
 
 __all__ = ["register", "run"]
 
@@ -16,8 +16,8 @@ def register(subparsers):
                                             "'bladeseg study accuracy|stability --help'",
                               description="Studies: 'bladeseg study accuracy [options]', "
                                           "'bladeseg study stability [options]'.")
-    p.set_defaults(handler=run, study=None)
-    which = p.add_subparsers(dest="study", metavar="accuracy|stability")
+    p.set_defaults(handler=help_handler(p), study=None)
+    which = p.add_subparsers(dest="study", metavar="STUDY", help="'bladeseg study STUDY --help' for its options")
     a = which.add_parser(
         "accuracy", help="vary one knob at a time, accuracy against wall time",
         description="What accuracy costs in time: vary one knob at a time away from a reference (the "
@@ -28,7 +28,10 @@ def register(subparsers):
                + "; ".join(f"{k.name} ({k.key}): {', '.join(label_value(v) for v in k.values)} "
                            f"[{', '.join(label_value(v) for v in k.quick_values)}]" for k in KNOBS.values())
                + ". Expected wall time on 2 CPU threads, nothing cached: --quick about 1.5 minutes; "
-                 "the default (demo, all knobs, 3 passes) about 20 minutes.")
+                 "the default (demo, all knobs, 3 passes) about 20 minutes.",
+        examples=(("bladeseg study accuracy --quick", "seconds per run, about 1.5 min in all"),
+                  ("bladeseg study accuracy --knobs dt,skin --passes 2", "two knobs of the demo")),
+        exit_notes={1: "a run of the study failed"})
     a.add_argument("--quick", action="store_true",
                    help="base scene tiny, 2 passes, quick knob values (seconds per run)")
     a.add_argument("--base", default=None,
@@ -58,7 +61,9 @@ def register_stability(which):
                     "to --out. Exit status 1 when a case does neither.",
         epilog="Cases: " + "; ".join(f"{c.name} ({c.what})" for c in CASES.values())
                + ". Expected wall time on 1-2 CPU cores of an idle machine: --quick about 2 minutes, "
-                 "the full matrix about 6.")
+                 "the full matrix about 6.",
+        examples=(("bladeseg study stability --quick", "the matrix in about 2 min"),),
+        exit_notes={1: "a case neither stayed within its bounds nor was refused as expected"})
     s.add_argument("--quick", action="store_true",
                    help="a quarter of each blade pass, shorter settling and relaxation, overburden by weight")
     s.add_argument("--json", action="store_true", help="print JSON instead of the Markdown table")
@@ -110,8 +115,6 @@ def parse_values(items) -> dict:
 
 def run(args) -> int:
     """Exit status 2, with ``error: ...`` on stderr, for a request the study refuses."""
-    if args.study != "accuracy":
-        raise UsageError("name a study: bladeseg study accuracy|stability [options]")
     values = parse_values(args.values)
     knobs = [k.strip() for k in args.knobs.split(",") if k.strip()] if args.knobs else None
     from bladeseg import runtime

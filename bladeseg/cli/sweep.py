@@ -23,7 +23,8 @@ examples:
 def register(subparsers):
     import argparse
     p = subparsers.add_parser("sweep", help="run cases x seeds (local processes or Dask); re-run to continue",
-                              epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+                              epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
+                              exit_notes={1: "a run failed or was not run (status.csv and logs/ say why)"})
     p.add_argument("sweep_file", nargs="?", help="sweep TOML file ([sweep] and [grid] tables; see docs/sweeps.md)")
     p.add_argument("--preset", action="append", metavar="NAME", help="a case (repeatable)")
     p.add_argument("--study", help="the study's cases: shallow (the four h = 5.7 d_L), h11, deep (h = 16.3 d_L) "

@@ -12,7 +12,8 @@ __all__ = ["register", "run"]
 
 
 def register(subparsers):
-    p = subparsers.add_parser("validate", help="engine checks against analytic results")
+    p = subparsers.add_parser("validate", help="engine checks against analytic results",
+                              exit_notes={1: "a check failed (or the simulation of a case failed)"})
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--case", action="append", help="run only this case (repeatable)")
     p.add_argument("--arch", choices=ARCHES, default="cpu")

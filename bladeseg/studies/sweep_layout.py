@@ -28,7 +28,7 @@ __all__ = ["main", "measure"]
 
 def run_cmd(scene_file: Path, out: Path, threads: int) -> list:
     return [sys.executable, "-m", "bladeseg", "run", str(scene_file), "--out", str(out), "--threads", str(threads),
-            "--no-progress", "--no-frames", "--no-movie", "--overwrite"]
+            "--no-progress", "--no-frames", "--no-movie", "--yes", "--overwrite"]
 
 
 def blade_steps(out: Path) -> float:

@@ -82,7 +82,8 @@ def command(spec: dict, run_dir: Path) -> list:
     if (run_dir / "scene.toml").exists():
         cmd = py + ["resume", str(run_dir), "--passes", str(spec["passes"])]
     else:
-        cmd = py + ["run", str(Path(spec["sweep_dir"]) / spec["scene"]), "--out", str(run_dir)]
+        cmd = py + ["run", str(Path(spec["sweep_dir"]) / spec["scene"]), "--out", str(run_dir),
+                    "--passes", str(spec["passes"])]  # the sweep states its own estimate: no confirmation
     cmd += ["--no-progress", "--no-frames", "--no-movie"]
     for key in ("threads", "arch", "precision"):
         if spec.get(key) is not None:
