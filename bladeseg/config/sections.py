@@ -27,6 +27,8 @@ a collision (it gains energy and particles pass through each other)."""
 START_MODES = ("time", "rest")
 KINEMATIC_MASSES = ("infinite", "sphere")
 WALL_LATTICES = ("triangular", "square")
+TRAJECTORY_FORMATS = ("dump", "vtk")
+"""The trajectory's formats (:mod:`bladeseg.io.trajectory`)."""
 
 MAX_PACKING_FRACTION = math.pi / (3.0 * math.sqrt(2.0))
 """The densest packing of equal spheres, pi/(3 sqrt 2)."""
@@ -216,6 +218,13 @@ class RunSpec:
                                           positive("a positive time in seconds, or unset"))
     snapshot_every_passes: int = param(1, "-", "write snapshots every this many passes (0: only N = 0 and the last)",
                                        at_least(0, "a non-negative integer (0: first and last only)"))
+    dump_every: float = param(0.0, "s", "simulated time between trajectory frames, from the blade start as "
+                                        "frames_every (trajectory.dump, trajectory/; 0: no trajectory)",
+                              at_least(0.0, "a non-negative time in seconds (0: no trajectory)"))
+    dump_formats: tuple[str, ...] = param(
+        TRAJECTORY_FORMATS, "-", "trajectory formats: dump (one LAMMPS dump, OVITO), vtk (a VTK series, ParaView)",
+        Check(lambda v: 1 <= len(v) == len(set(v)) and set(v) <= set(TRAJECTORY_FORMATS),
+              "{key} lists one or both of " + ", ".join(map(repr, TRAJECTORY_FORMATS)) + ", got {value!r}"))
 
 
 SPEC_TRACER_BANDS = ((0.877, 0.885), (0.614, 0.622), (0.177, 0.185))

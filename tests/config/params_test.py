@@ -39,7 +39,7 @@ OUT_OF_RANGE = {
     "preparation.start": "soon", "preparation.blade_start_time": -1.0, "preparation.rest_kinetic_energy": 0.0,
     "preparation.max_settle_time": 0.0,
     "run.passes": -1, "run.checkpoint_every_passes": -1, "run.checkpoint_every_minutes": -1.0,
-    "run.frames_every": 0.0, "run.snapshot_every_passes": -1,
+    "run.frames_every": 0.0, "run.snapshot_every_passes": -1, "run.dump_every": -0.01, "run.dump_formats": ["xyz"],
     "record.region_behind": -0.5, "record.region_ahead": -1.0, "record.velocity_field_passes": [0],
     "record.trajectory_passes": [2, -1], "record.trajectory_bands": [[0.5, 0.4]],
     "record.trajectory_window": [1.0, 0.5], "record.trajectory_interval": 0.0, "record.sample_interval": -0.01,
