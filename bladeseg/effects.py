@@ -19,6 +19,9 @@ class Effects:
     friction: bool = True     # tangential spring with history + Coulomb limit
     rotation: bool = True     # angular velocities and torques
     kinematic: bool = True    # prescribed-motion particles (wall, blade)
+    # Not physics: count each particle's periodic wraps in x and z (the image
+    # flags of the trajectory dump); on only when a scene writes one.
+    images: bool = False
 
     @classmethod
     def names(cls):

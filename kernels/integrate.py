@@ -10,13 +10,16 @@ The kernel returns a status word for the host, the bits of
 moved more than half the skin since the last rebuild), ``INVALID_STATE``
 (NaN/inf, or a particle outside 0 <= y <= ly; ``s.bad_index`` then names the
 lowest such particle).
+
+With ``s.images`` (the ``images`` switch) each wrap is counted in ``s.image``,
+the image flags: the unwrapped position is ``position + image * box``.
 """
 import taichi as ti
 
 from bladeseg.kinds import FIRST_KINEMATIC, WALL
 
 from .forces import partner_share, sum_pair_forces
-from .space import minimum_image, wrap_periodic
+from .space import minimum_image, wrap_periodic, wraps
 from .status import INVALID_STATE, NEEDS_REBUILD
 
 
@@ -46,12 +49,19 @@ def advance(i, s: ti.template(), nl: ti.template(), dt, t_next, g, half_skin_sq,
             else:
                 v += force * s.inv_mass[i] * dtr
             s.velocity[i] = v
-            p = wrap_periodic(p + ti.cast(v, ti.f64) * dt, s.box[None][0], s.box[None][2])
+            unwrapped = p + ti.cast(v, ti.f64) * dt
+            p = wrap_periodic(unwrapped, s.box[None][0], s.box[None][2])
+            if ti.static(s.images):
+                s.image[i] += wraps(unwrapped, p, s)
             if ti.static(s.rotation):
                 s.angular_velocity[i] += (s.torque[i] + t_share) * s.inv_inertia[i] * dtr
         else:
             if ti.static(s.kinematic):
-                p = wrap_periodic(s.anchor[i] + s.prescribed_velocity[i] * t_next, s.box[None][0], s.box[None][2])
+                unwrapped = s.anchor[i] + s.prescribed_velocity[i] * t_next
+                p = wrap_periodic(unwrapped, s.box[None][0], s.box[None][2])
+                if ti.static(s.images):
+                    # the prescribed path is unwrapped already: its wraps since the anchor
+                    s.image[i] = wraps(unwrapped, p, s)
             allowed = half_kin_skin_sq
         s.position[i] = p
         moved = minimum_image(p - nl.reference[i], s).norm_sqr()

@@ -29,3 +29,12 @@ def wrap_periodic(p, lx, lz):
     if p[2] >= lz:
         p[2] -= lz
     return p
+
+
+@ti.func
+def wraps(unwrapped, wrapped, s: ti.template()):
+    """The whole box lengths in x and z between a position and its wrapped
+    image (``wrap_periodic``): a particle's image-flag increment."""
+    inv = s.inv_box[None]
+    d = unwrapped - wrapped
+    return ti.Vector([ti.cast(ti.round(d[0] * inv[0]), ti.i32), 0, ti.cast(ti.round(d[2] * inv[2]), ti.i32)])

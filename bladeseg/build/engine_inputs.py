@@ -43,12 +43,13 @@ class EngineInputs:
 def engine_inputs(scene) -> EngineInputs:
     """The engine inputs of ``scene``: contact coefficients from ``contact``,
     effects from ``effects`` (``kinematic`` on when a wall or a blade is
-    built), ``dt = t_c / numerics.tc_over_dt``, gravity ``(0, -g, 0)`` (0
+    built, ``images`` when the run writes a trajectory), ``dt = t_c /
+    numerics.tc_over_dt``, gravity ``(0, -g, 0)`` (0
     with the effect off), ``numerics.skin`` and ``blade.speed``."""
     c, e = scene.contact, scene.effects
     contact = ContactModel(c.contact_time, c.restitution, c.friction, c.normal_clamp, c.kinematic_mass)
     effects = Effects(gravity=e.gravity, friction=e.friction, rotation=e.rotation,
-                      kinematic=scene.has_wall or scene.has_blade)
+                      kinematic=scene.has_wall or scene.has_blade, images=scene.run.dump_every > 0)
     return EngineInputs(contact=contact, effects=effects, dt=scene.dt, density=scene.bed.density,
                         gravity=(0.0, -scene.gravity, 0.0), skin=scene.numerics.skin,
                         blade_speed=scene.blade.speed,

@@ -315,6 +315,9 @@ class Engine:
             raise ValueError(f"state was saved with dt = {float(d['dt'])}, engine has {self.dt}")
         for src, _ in s.permuted:
             key = "state." + self._field_name(src)
+            if key not in d and key == "state.image":  # a trajectory dump begins: count wraps from here
+                src.fill(0)
+                continue
             if key not in d:
                 raise ValueError(f"state lacks {key} (saved with other effects?)")
             src.from_numpy(as_field_dtype(src, d[key]))
@@ -401,7 +404,8 @@ class Engine:
         """Names of the optional fields that exist (for effect tests)."""
         names = []
         for obj in (self.state, self.rows):
-            for a in ("angular_velocity", "torque", "inv_inertia", "pair_torque", "history", "old_history"):
+            for a in ("angular_velocity", "torque", "inv_inertia", "pair_torque", "history", "old_history",
+                      "image"):
                 if hasattr(obj, a):
                     names.append(a)
         return names

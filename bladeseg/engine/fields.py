@@ -3,7 +3,7 @@ neighbour rows, each with explicit sizes and capacities. Built after
 ``ti.init`` (see :mod:`bladeseg.runtime`); freed with ``destroy()``.
 
 Optional fields (angular velocities, torques, pair torques, tangential
-history) are allocated only when their effect is on.
+history, image flags) are allocated only when their effect is on.
 """
 from __future__ import annotations
 
@@ -64,11 +64,18 @@ class ParticleState:
             self.torque = ti.field(vec)
             self.inv_inertia = ti.field(real)
             per_particle += [self.angular_velocity, self.torque, self.inv_inertia]
+        self.images = effects.images
+        if self.images:
+            # whole box lengths each particle has wrapped by in x and z (y stays 0)
+            self.image = ti.field(ti.types.vector(3, ti.i32))
+            per_particle.append(self.image)
         place_dense(fb, self.n, *per_particle)
         permuted = [self.position, self.velocity, self.radius, self.mass, self.inv_mass,
                     self.kind, self.tag, self.anchor, self.prescribed_velocity]
         if self.rotation:
             permuted += [self.angular_velocity, self.inv_inertia]
+        if self.images:
+            permuted.append(self.image)
         scratch = [like(f) for f in permuted]
         place_dense(fb, self.n, *scratch)
         self.permuted = list(zip(permuted, scratch))
