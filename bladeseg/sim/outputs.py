@@ -15,6 +15,9 @@ writer (``name``)   output                                     default trigger
 ``pass_callbacks``  ``Run.pass_callbacks(run, row)``           every pass end after N = 0
 ``frame_callbacks`` ``Run.frame_callbacks(engine)``            every ``run.frames_every`` s
 ``checkpoint``      ``checkpoint.npz``                         every k passes, every m min
+``trajectory``      ``trajectory.dump``, ``trajectory/`` and   every ``run.dump_every`` s
+                    ``trajectory.vtk.series`` (first, when
+                    ``run.dump_every`` > 0)
 ==================  =========================================  ==========================
 
 The flow recorders of the scene's ``[record]`` table (files under ``flow/``)
@@ -33,6 +36,7 @@ from bladeseg.sim.recorders import MeanSpeedRecorder, SampleCache, VelocityField
 from bladeseg.sim.recorders_tracers import DisplacementRecorder, TrajectoryRecorder
 from bladeseg.sim.recorders_series import BumpRecorder, LayerRecorder
 from bladeseg.sim.rundir import is_snapshot_file
+from bladeseg.sim.trajectory_writer import TrajectoryWriter
 from bladeseg.sim.triggers import (AtPasses, Any, EveryPasses, EverySimSeconds, EveryWallMinutes, FinalPass,
                                    Never)
 from bladeseg.sim.writer import Writer
@@ -254,4 +258,8 @@ def standard_writers(scene) -> list:
                CheckpointWriter(r.checkpoint_every_passes, r.checkpoint_every_minutes)]
     if r.frames_every:
         writers.append(FrameCallbackWriter(EverySimSeconds(r.frames_every, scene.dt)))
+    if r.dump_every > 0:
+        # first: its frame at a step is written before a checkpoint there, and its
+        # rollback may refuse a resume before any other writer changed a file
+        writers.insert(0, TrajectoryWriter(scene))
     return writers

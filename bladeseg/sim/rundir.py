@@ -15,6 +15,8 @@ from pathlib import Path
 from bladeseg.io.atomic import remove_temporaries
 from bladeseg.io.checkpoint import CHECKPOINT_FILE
 from bladeseg.io.flow import FLOW_DIR, is_flow_file
+from bladeseg.io.trajectory import FRAMES_DIR as TRAJECTORY_DIR
+from bladeseg.io.trajectory import TRAJECTORY_FILES, is_vtk_frame
 
 __all__ = ["RUN_FILES", "RUN_OUTPUTS", "SCENE_FILE", "LOG_FILE", "METRICS_FILE", "project_files",
            "remove_project_files", "remove_stale_temporaries", "is_snapshot_file"]
@@ -24,8 +26,8 @@ LOG_FILE = "run.log"
 METRICS_FILE = "metrics.csv"
 RUN_FILES = (SCENE_FILE, METRICS_FILE, "profiles.npz", "fit.json", CHECKPOINT_FILE, LOG_FILE, "ycm.png")
 """Files whose presence means a run is in the directory."""
-RUN_OUTPUTS = ("movie.mp4", "movie.gif", "regions.json")
-"""Written later by the end of a run or by other commands."""
+RUN_OUTPUTS = ("movie.mp4", "movie.gif", "regions.json") + TRAJECTORY_FILES
+"""Written during the passes (the trajectory), at the end of a run or by other commands."""
 SNAPSHOTS_DIR = "snapshots"
 RENDERS_DIR = "renders"
 
@@ -53,7 +55,8 @@ def _folders():
         return suffix in FORMATS and (stem in FIGURE_NAMES or stem.startswith("trajectories_pass"))
 
     return ((SNAPSHOTS_DIR, is_snapshot_file), (FLOW_DIR, is_flow_file), (FRAMES_DIR, is_frame_file),
-            (FIGURES_DIR, is_figure), (RENDERS_DIR, lambda name: bool(_RENDER.match(name))))
+            (FIGURES_DIR, is_figure), (RENDERS_DIR, lambda name: bool(_RENDER.match(name))),
+            (TRAJECTORY_DIR, is_vtk_frame))
 
 
 def project_files(run_dir) -> list:
