@@ -239,3 +239,20 @@ def test_without_dump_every_no_counter_is_compiled_and_no_file_written(straight,
     run.close()
     left = [f.name for f in (tmp_path / "plain").iterdir()]
     assert not {T.DUMP_FILE, T.SERIES_FILE, T.FRAMES_DIR} & set(left)
+
+
+def test_a_resume_whose_dump_lost_frames_is_refused_and_changes_nothing(straight):
+    """A dump shorter than the checkpoint counts (cut by hand, restored from an
+    old copy): the resume refuses in one message naming it, before any writer
+    rolled anything back."""
+    s = straight
+    out = s["base"] / "short_dump"
+    shutil.copytree(s["out"], out)
+    shutil.copy(s["base"] / "pass1_checkpoint.npz", out / "checkpoint.npz")  # metrics.csv has a pass to cut
+    dump = out / T.DUMP_FILE
+    with open(dump, "r+b") as f:
+        f.truncate(1000)
+    before = {f: f.read_bytes() for f in project_files(out)}
+    with pytest.raises(R.RunError, match=r"cannot resume .*trajectory\.dump holds 1000 bytes.*nothing was changed"):
+        R.Run.resume(out, console=False, frames=False)
+    assert {f: f.read_bytes() for f in project_files(out)} == before
