@@ -178,6 +178,7 @@ class Explorer:
             self.say(f"bladeseg: error: {err} (change the value and run again)")
             return None
         try:
+            run.remove_writer("figures")  # a quick look: the comparison draws Y_CM; figures/ would cost seconds
             watcher = NotebookWatcher(every=1, width=self.width)
             if self.output is not None:
                 with self.output:

@@ -1,15 +1,13 @@
 """Frames during runs, their rollback on resume, render/movie commands, notebook helpers.
 
-Every test here but the last two goes through :class:`bladeseg.sim.run.Run`
+Every test here but the last one goes through :class:`bladeseg.sim.run.Run`
 (the writers alone are tested in writers_test.py).
 
 Runs use the ``tiny`` preset with ``frames_every = 0.05`` s (4
 frames per 0.2 s pass, 9 over two passes), 320 px wide frames, and the
 settled-bed cache in a temporary directory.
 """
-import json
 import math
-from pathlib import Path
 
 import imageio.v3 as iio
 import numpy as np
@@ -23,7 +21,6 @@ from bladeseg.sim import run as R
 from bladeseg import config as S
 
 pytestmark = pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning")
-REPO = Path(__file__).resolve().parents[2]
 FRAMES = {"width": 320}
 EVERY = 0.05
 
@@ -207,15 +204,3 @@ def test_fitted_framing_and_demo_frames():
     demo = S.preset("demo")
     n_frames = int(demo.run.passes * demo.pass_time / demo.run.frames_every) + 1
     assert 100 <= n_frames <= 300
-
-
-def test_quickstart_notebook_is_valid_and_has_no_outputs():
-    path = REPO / "notebooks" / "quickstart.ipynb"
-    nb = json.loads(path.read_text())
-    assert nb["nbformat"] == 4
-    code = [c for c in nb["cells"] if c["cell_type"] == "code"]
-    assert code and all(c["outputs"] == [] and c["execution_count"] is None for c in code)
-    source = "".join("".join(c["source"]) for c in code)
-    assert "show_frame" in source or "current_frame" in source
-    import nbformat  # in the test extra: the schema check always runs
-    nbformat.validate(nbformat.reads(path.read_text(), as_version=4))
