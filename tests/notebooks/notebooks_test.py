@@ -113,8 +113,15 @@ def test_every_notebook_has_its_check():
     assert sorted(CHECKS) == [p.name for p in NOTEBOOKS]
 
 
+# The accuracy notebook's FAST run settles three beds and takes about two minutes on 2 shared cores
+# (docs/measurements/2026-12-17-notebooks.md): beyond CI's time budget; the study itself is
+# tested in tests/studies/accuracy_test.py.
+LONG = {"04-accuracy-vs-cost.ipynb"}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+@pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.long) if p.name in LONG else p
+                                  for p in NOTEBOOKS], ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_runs_in_fast_mode(path, tmp_path):
     nb = execute(path, tmp_path)
     CHECKS[path.name](nb, tmp_path)

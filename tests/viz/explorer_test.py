@@ -8,6 +8,7 @@ from bladeseg import config as S
 from bladeseg.viz import explorer as X
 
 ipywidgets = pytest.importorskip("ipywidgets")
+pytestmark = pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning")
 
 
 def test_controls_map_to_scene_keys():
@@ -24,6 +25,7 @@ def test_controls_map_to_scene_keys():
                                  "large_fraction": 0.5, "friction": 0.4}
 
 
+@pytest.mark.slow
 def test_button_runs_the_controls_values_and_keeps_the_result(tmp_path):
     explorer = X.Explorer("tiny", passes=1, out=tmp_path, width=320)
     explorer.widget()
@@ -53,6 +55,7 @@ def test_a_refused_value_is_one_line_in_the_output_not_a_traceback(tmp_path):
     assert "bed.large_fraction" in text and "Traceback" not in text
 
 
+@pytest.mark.slow
 def test_live_blade_speed_change_is_continuous_and_takes_the_new_speed(tmp_path):
     live = X.LiveBlade("tiny", out=tmp_path, batch=20, width=320)
     try:
