@@ -17,6 +17,7 @@ from bladeseg import kinds as K
 from bladeseg import runtime
 from bladeseg.contact import MIN_STEPS_PER_CONTACT, ContactModel
 from bladeseg.effects import Effects
+from bladeseg.engine import pool
 from bladeseg.engine.fields import CellGrid, NeighborRows, ParticleState, as_field_dtype
 from bladeseg.errors import CapacityError, InvalidStateError
 from bladeseg.particles import ParticleArrays
@@ -96,12 +97,14 @@ class Engine:
         self.n_free = int(free.sum())
         self.step_count = int(step)
         self.stats = StepStats()
-        self.state = ParticleState(self.n, self.rt.real, self.effects, box, self.contact)
-        self.grid = CellGrid(self.n, box, self.cutoff)
+        # field sets of an earlier engine of this layout come back with their kernels compiled
+        self.state = pool.take(ParticleState.layout(self.n, self.rt.real, self.effects, box, self.contact),
+                               lambda: ParticleState(self.n, self.rt.real, self.effects, box, self.contact))
+        self.grid = pool.take(CellGrid.layout(self.n, box, self.cutoff), lambda: CellGrid(self.n, box, self.cutoff))
         cap = neighbor_capacity or self._estimate_capacity(particles)
         if state is not None:
             cap = int(state["rows.capacity"])
-        self.rows = NeighborRows(self.n, cap, self.rt.real, self.effects.friction, self.effects.rotation)
+        self.rows = self._new_rows(cap)
         self._load(particles)
         if state is not None:
             self.load_state_dict(state)
@@ -214,6 +217,11 @@ class Engine:
         kn.set_reference(s, self.rows)
         self.stats.rebuilds += 1
 
+    def _new_rows(self, capacity: int) -> NeighborRows:
+        fx, rot = self.effects.friction, self.effects.rotation
+        return pool.take(NeighborRows.layout(self.n, capacity, self.rt.real, fx, rot),
+                         lambda: NeighborRows(self.n, capacity, self.rt.real, fx, rot))
+
     def _grow_rows(self, needed: int):
         new_cap = int(math.ceil(needed * 1.25)) + 2
         if new_cap > self.MAX_CAPACITY:
@@ -225,8 +233,8 @@ class Engine:
                 "reference": old.reference.to_numpy()}
         if self.effects.friction:
             keep["old_history"] = old.old_history.to_numpy()
-        old.destroy()
-        rows = NeighborRows(self.n, new_cap, self.rt.real, self.effects.friction, self.effects.rotation)
+        pool.give(old)
+        rows = self._new_rows(new_cap)
         rows.old_count.from_numpy(keep["old_count"])
         rows.reference.from_numpy(keep["reference"])
         pad = np.zeros((self.n, new_cap), dtype=np.int32)
@@ -412,4 +420,4 @@ class Engine:
 
     def close(self):
         for obj in (self.state, self.grid, self.rows):
-            obj.destroy()
+            pool.give(obj)

@@ -91,6 +91,16 @@ class ParticleState:
         self.inv_box = ti.Vector.field(3, ti.f64)
         fb.place(self.status, self.bad_index, self.box, self.inv_box)
         self._tree = fb.finalize()
+        self.write_constants()
+
+    @staticmethod
+    def layout(n: int, real, effects: Effects, box: Box, contact: ContactModel) -> tuple:
+        """What the fields and the kernels compiled for them depend on (bladeseg.engine.pool)."""
+        return ("state", int(n), real, effects, float(box.lx), float(box.ly), float(box.lz),
+                bool(contact.normal_clamp), contact.kinematic_mass == "infinite")
+
+    def write_constants(self):
+        """The values the fields hold from their allocation on (again after a reuse)."""
         self.box[None] = [self.lx, self.ly, self.lz]
         self.inv_box[None] = [1.0 / self.lx, 1.0 / self.ly, 1.0 / self.lz]
 
@@ -140,7 +150,15 @@ class CellGrid:
         self.inv_cell_size = ti.Vector.field(3, ti.f64)
         fb.place(self.inv_cell_size)
         self._tree = fb.finalize()
-        self.inv_cell_size[None] = [self.ncx / box.lx, self.ncy / box.ly, self.ncz / box.lz]
+        self._inv_cell_size = (self.ncx / box.lx, self.ncy / box.ly, self.ncz / box.lz)
+        self.write_constants()
+
+    @staticmethod
+    def layout(n: int, box: Box, cutoff: float) -> tuple:
+        return ("grid", int(n), float(box.lx), float(box.ly), float(box.lz), float(cutoff))
+
+    def write_constants(self):
+        self.inv_cell_size[None] = list(self._inv_cell_size)
 
     def destroy(self):
         self._tree.destroy()
@@ -173,6 +191,13 @@ class NeighborRows:
         self.needed, self.lost = ti.field(ti.i32), ti.field(ti.i32)
         fb.place(self.needed, self.lost)
         self._tree = fb.finalize()
+
+    @staticmethod
+    def layout(n: int, capacity: int, real, friction: bool, rotation: bool) -> tuple:
+        return ("rows", int(n), int(capacity), real, bool(friction), bool(rotation))
+
+    def write_constants(self):
+        """Nothing beyond zeros."""
 
     def destroy(self):
         self._tree.destroy()

@@ -1,0 +1,122 @@
+"""Field sets reused between engines of one layout (bladeseg.engine.pool): a
+reused set gives the bits of fresh fields, only an identical layout is reused,
+and parked memory stays bounded."""
+import numpy as np
+
+from bladeseg.engine import Engine, pool
+from bladeseg import kinds as K
+from bladeseg.contact import ContactModel
+from bladeseg.engine.fields import NeighborRows
+from bladeseg.particles import ParticleArrays
+from bladeseg.space import Box
+
+SOFT = ContactModel(contact_time=2e-3, restitution=0.8, friction=0.4)
+
+
+def small_pile(n_side=4, seed=0, jitter=0.3):
+    rng = np.random.default_rng(seed)
+    r = 2e-3
+    s = 2.05 * r
+    L = 6 * s
+    idx = np.array([(i, j, k) for i in range(n_side) for j in range(n_side) for k in range(n_side)], float)
+    pos = (idx + 0.5) * s + rng.uniform(-jitter, jitter, idx.shape) * 0.02 * r
+    pos[:, 1] += 2 * r
+    rad = r * rng.uniform(0.9, 1.0, len(pos))
+    kind = np.where(rng.random(len(pos)) < 0.5, K.SMALL, K.LARGE)
+    # a floor of frozen spheres
+    fx, fz = np.meshgrid((np.arange(12) + 0.5) * L / 12, (np.arange(12) + 0.5) * L / 12)
+    floor = np.stack([fx.ravel(), np.full(fx.size, 1e-3), fz.ravel()], 1)
+    p = ParticleArrays(np.vstack([pos, floor]), np.concatenate([rad, np.full(len(floor), 1e-3)]),
+                       np.concatenate([kind, np.full(len(floor), K.WALL)]))
+    return p, Box(L, 0.1, L)
+
+
+def run_to_end(p, box, steps=2000, **kw):
+    e = Engine(p, box, SOFT, **kw)
+    state, grid, rows = e.state, e.grid, e.rows
+    e.step(steps)
+    out = dict(x=e.positions(), v=e.velocities(), w=e.angular_velocities(), history=e.contact_history(),
+               rebuilds=e.stats.rebuilds)
+    e.close()
+    return out, (state, grid, rows)
+
+
+def same(a, b):
+    assert a["rebuilds"] == b["rebuilds"]
+    for k in ("x", "v", "w"):
+        assert np.array_equal(a[k], b[k]), k
+    assert a["history"].keys() == b["history"].keys()
+    for pair, h in a["history"].items():
+        assert np.array_equal(h, b["history"][pair]), pair
+
+
+def test_a_reused_field_set_gives_the_bits_of_fresh_fields():
+    p, box = small_pile(seed=3)
+    pool.free_parked()
+    fresh, first = run_to_end(p, box)
+    assert fresh["history"], "the pile must have frictional contacts, or history is not tested"
+    # the fields come back holding the end of that run; zeroed, they must give the same bits again
+    reused, second = run_to_end(p, box)
+    assert second[0] is first[0] and second[1] is first[1], "the state and grid of one layout are reused"
+    same(fresh, reused)
+    # and a run from other initial conditions on the same fields is that run's own, as on fresh fields
+    p2, _ = small_pile(seed=4)
+    other_reused, _ = run_to_end(p2, box)
+    pool.free_parked()
+    other_fresh, _ = run_to_end(p2, box)
+    same(other_fresh, other_reused)
+
+
+def test_only_an_identical_layout_is_reused():
+    p, box = small_pile(seed=3)
+    pool.free_parked()
+    _, (state, grid, _) = run_to_end(p, box, steps=5)
+    # another skin: another cutoff, so another cell grid; the particle state is the same layout
+    _, (state2, grid2, _) = run_to_end(p, box, steps=5, skin=0.6e-3)
+    assert state2 is state and grid2 is not grid
+    # the friction switch changes the kernels: nothing of that engine may be reused
+    from bladeseg.effects import Effects
+    _, (state3, grid3, rows3) = run_to_end(p, box, steps=5, effects=Effects(friction=False))
+    assert state3 is not state and not hasattr(rows3, "history")
+    pool.free_parked()
+
+
+def test_parked_memory_stays_within_its_bound(monkeypatch):
+    from bladeseg import runtime
+    real = runtime.current().real
+    pool.free_parked()
+    made = [pool.take(NeighborRows.layout(64, cap, real, True, True),
+                      lambda cap=cap: NeighborRows(64, cap, real, True, True)) for cap in (8, 9, 10)]
+    size = made[0]._pool_bytes
+    monkeypatch.setattr(pool, "MAX_PARKED_BYTES", int(2.7 * size))
+    for rows in made:
+        pool.give(rows)
+    assert pool.parked_bytes() == made[1]._pool_bytes + made[2]._pool_bytes  # the oldest was freed
+    # the oldest (capacity 8) was freed: taking its layout again makes a new set
+    again = pool.take(NeighborRows.layout(64, 8, real, True, True), lambda: NeighborRows(64, 8, real, True, True))
+    assert again is not made[0]
+    newest = pool.take(NeighborRows.layout(64, 10, real, True, True), lambda: None)
+    assert newest is made[2]
+    pool.give(again)
+    pool.give(newest)
+    pool.free_parked()
+    assert pool.parked_bytes() == 0
+
+
+def test_a_parked_set_comes_back_holding_only_zeros_and_its_constants():
+    p, box = small_pile(seed=3)
+    pool.free_parked()
+    _, (state, grid, rows) = run_to_end(p, box, steps=2000)
+    assert np.any(rows.history.to_numpy() != 0) and np.any(state.velocity.to_numpy() != 0)
+    for obj in (state, grid, rows):
+        back = pool.take(obj._pool_key, lambda: None)
+        assert back is obj
+        for f in back.pool_fields:
+            if f is getattr(back, "box", None) or f is getattr(back, "inv_box", None) \
+                    or f is getattr(back, "inv_cell_size", None):
+                continue
+            assert not np.any(f.to_numpy()), f"a field of {type(obj).__name__} kept values of the last engine"
+        pool.give(back)
+    assert np.allclose(state.box.to_numpy(), [box.lx, box.ly, box.lz])
+    assert np.allclose(grid.inv_cell_size.to_numpy(), [grid.ncx / box.lx, grid.ncy / box.ly, grid.ncz / box.lz])
+    pool.free_parked()
