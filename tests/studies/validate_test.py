@@ -83,10 +83,11 @@ compares f32 with f64 only for checks against non-zero analytic values, so these
 must pass their own checks in f32."""
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_single_precision_passes_the_same_checks():
     """f32 mode (f64 positions, f32 velocities/forces/history) in its own process,
-    through the command line; every check of these cases passes (CI also runs the physics tests in f32 in-process)."""
+    through the command line; every check of these cases passes. Marked long: CI's
+    second pass (``-m physics --precision f32``) runs these cases' checks in f32 already."""
     cmd = [sys.executable, "-m", "bladeseg", "validate", "--precision", "f32", "--json", "--threads", "1"]
     for c in F32_CASES:
         cmd += ["--case", c]
