@@ -3,7 +3,7 @@
 # Vulkan (Mesa lavapipe) for offscreen GGUI rendering on the CPU, Xvfb for the
 # live-view test, and the package with its test extras. Called by setup.sh (which
 # also activates the virtual environment when one is needed); prints, as its last
-# line, the Python it installed into.
+# line, the environment it installed into (sys.prefix, symbolic links resolved).
 #
 # Where it installs: into the active virtual environment or conda environment if
 # there is one; into the Python itself when it accepts pip installs; otherwise (a
@@ -54,4 +54,4 @@ fi
 
 "$PY" -m pip install -q --disable-pip-version-check -e ".[${EXTRAS}]"
 "$PY" -c 'import bladeseg; print(f"bladeseg {bladeseg.__version__} installed", file=__import__("sys").stderr)'
-"$PY" -c 'import sys; print(sys.executable)'
+"$PY" -c 'import os, sys; print(os.path.realpath(sys.prefix))'

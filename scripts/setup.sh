@@ -10,16 +10,16 @@
 # the same way and says what to activate. The work is done by scripts/install.sh
 # in a child shell, so a failure never closes yours. PYTHON=... picks the Python.
 if [ -n "${BASH_SOURCE:-}" ]; then
-  _bladeseg_dir=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+  _bladeseg_dir=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd -P)
 elif [ -n "${ZSH_VERSION:-}" ]; then
-  _bladeseg_dir=$(cd "$(dirname "${(%):-%x}")/.." && pwd)
+  _bladeseg_dir=$(cd "$(dirname "${(%):-%x}")/.." && pwd -P)
 else
-  _bladeseg_dir=$(pwd)
+  _bladeseg_dir=$(pwd -P)
 fi
 if _bladeseg_py=$(bash "$_bladeseg_dir/scripts/install.sh"); then
-  _bladeseg_py=${_bladeseg_py##*$'\n'}  # its last line: the Python it installed into
+  _bladeseg_py=${_bladeseg_py##*$'\n'}  # its last line: the environment it installed into
   case "$_bladeseg_py" in
-    "$_bladeseg_dir"/.venv/*)
+    "$_bladeseg_dir"/.venv)
       if [ "${VIRTUAL_ENV:-}" != "$_bladeseg_dir/.venv" ]; then
         if (return 0 2>/dev/null); then
           . "$_bladeseg_dir/.venv/bin/activate"

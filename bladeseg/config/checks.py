@@ -126,6 +126,10 @@ def consistency_errors(scene) -> tuple[list[str], list[str]]:
                 f"{0.5 * d_min * mm:.2f} mm; use a smaller blade.diameter")
 
     errors += record_errors(scene)
+    if 0 < scene.run.dump_every < scene.dt:
+        errors.append(f"run.dump_every = {scene.run.dump_every:g} s is shorter than one step (dt = {scene.dt:.3g} s): "
+                      f"a trajectory frame of every particle each step would fill the disk; use run.dump_every "
+                      f">= dt (a frame is about 200 bytes per particle in both formats)")
     errors += species_errors(scene)
     errors += contact_softness_errors(scene)
     if scene.has_blade and scene.blade.speed * scene.dt > MAX_BLADE_STEP * d_min:

@@ -291,7 +291,10 @@ class Engine:
         pv[blade] = self.blade_velocity
         s.prescribed_velocity.from_numpy(pv)
         anchor = s.anchor.to_numpy()
-        anchor[blade] = s.position.to_numpy()[blade] - self.blade_velocity * self.time
+        pos = s.position.to_numpy()
+        if s.images:  # from the unwrapped position, so the blade's image flags continue their count
+            pos = pos + s.image.to_numpy() * np.array([self.box.lx, self.box.ly, self.box.lz])
+        anchor[blade] = pos[blade] - self.blade_velocity * self.time
         s.anchor.from_numpy(anchor)
 
     # ---------------------------------------------------------------- checkpoints
@@ -419,5 +422,9 @@ class Engine:
         return names
 
     def close(self):
+        """Hand the fields to the pool (a later engine of this layout reuses them);
+        a closed engine holds none, and closing it again does nothing."""
         for obj in (self.state, self.grid, self.rows):
-            pool.give(obj)
+            if obj is not None:
+                pool.give(obj)
+        self.state = self.grid = self.rows = None

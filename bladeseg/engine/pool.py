@@ -27,13 +27,29 @@ import numpy as np
 import taichi as ti
 from taichi.lang.field import Field
 
+from bladeseg.errors import ConfigError
 from bladeseg.kernels.zero import zero_fields
 
 __all__ = ["take", "give", "free_parked", "parked_bytes", "field_bytes", "MAX_PARKED_BYTES"]
 
-MAX_PARKED_BYTES = int(float(os.environ.get("BLADESEG_FIELD_POOL_MB", "256")) * 2 ** 20)
+POOL_VARIABLE = "BLADESEG_FIELD_POOL_MB"
+
+
+def _bound_from_environment() -> int:
+    text = os.environ.get(POOL_VARIABLE, "256")
+    try:
+        mb = float(text)
+    except ValueError:
+        mb = math.nan
+    if not (mb >= 0 and math.isfinite(mb)):
+        raise ConfigError(f"{POOL_VARIABLE}={text!r}: give the memory parked engine fields may hold in MB "
+                          f"(a number >= 0; 0 frees every field set when its engine closes)")
+    return int(mb * 2 ** 20)
+
+
+MAX_PARKED_BYTES = None
 """Memory parked fields may hold (a study bed's state is ~10 MB, its rows ~100 MB);
-``BLADESEG_FIELD_POOL_MB=0`` frees every field set when its engine closes."""
+read from ``BLADESEG_FIELD_POOL_MB`` (default 256) when the first set is parked."""
 
 _parked: "OrderedDict[Hashable, list]" = OrderedDict()
 _bytes = {"parked": 0}
@@ -88,7 +104,12 @@ def take(key: Hashable, make: Callable[[], object]):
 
 def give(obj) -> None:
     """Park a field set its engine no longer uses (or free it when it is too large to park)."""
+    global MAX_PARKED_BYTES
+    if MAX_PARKED_BYTES is None:
+        MAX_PARKED_BYTES = _bound_from_environment()
     key = getattr(obj, "_pool_key", None)
+    if any(obj is parked for sets in _parked.values() for parked in sets):
+        raise RuntimeError("this field set is parked already: an engine was closed twice")
     if key is None or obj._pool_bytes > MAX_PARKED_BYTES:
         obj.destroy()
         return

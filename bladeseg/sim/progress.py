@@ -35,7 +35,12 @@ class Display:
 
     def __init__(self, enabled: Optional[bool], console: bool):
         self.console = console
-        tty = bool(getattr(sys.stdout, "isatty", lambda: False)()) or in_jupyter_with_widgets()
+        # in Jupyter rich draws into an output widget: refreshed from this thread only (no
+        # refresh thread), or a display() of the run (a NotebookWatcher frame) made while that
+        # thread is inside the widget would land in the progress widget instead of the cell
+        self.jupyter = in_jupyter_with_widgets()
+        tty = bool(getattr(sys.stdout, "isatty", lambda: False)()) or self.jupyter
+        self.last_refresh = 0.0
         self.rich = bool(console and (tty if enabled is None else enabled))
         self.progress = None
         self.task = None
@@ -49,12 +54,14 @@ class Display:
             self.progress = Progress(
                 TextColumn("[bold]{task.description}"), BarColumn(),
                 TextColumn("{task.fields[detail]}"), TextColumn("ETA"), TimeRemainingColumn(),
-                TimeElapsedColumn(), transient=False)
+                TimeElapsedColumn(), transient=False, auto_refresh=not self.jupyter)
             self.progress.start()
         return self
 
     def __exit__(self, *exc):
         if self.progress is not None:
+            if self.jupyter:
+                self.progress.refresh()  # the last state, drawn
             self.progress.stop()
             self.progress = None
 
@@ -74,6 +81,7 @@ class Display:
     def update(self, done_steps: int, detail: str, description: str, heartbeat=None):
         if self.progress is not None and self.task is not None:
             self.progress.update(self.task, completed=done_steps, detail=detail, description=description)
+            self._refresh()
         elif heartbeat is not None and time.monotonic() - self.last_line > HEARTBEAT_SECONDS:
             self.last_line = time.monotonic()
             heartbeat(f"{description}: {detail}")
@@ -85,6 +93,13 @@ class Display:
             self.settle_task = self.progress.add_task("settling", total=end, detail="")
         self.progress.update(self.settle_task, completed=min(t, end),
                              detail=f"t = {t:.3f} s, KE/particle = {ke:.3g} J")
+        self._refresh()
+
+    def _refresh(self):
+        """In Jupyter (no refresh thread): redraw at most twice a second."""
+        if self.jupyter and time.monotonic() - self.last_refresh > 0.5:
+            self.last_refresh = time.monotonic()
+            self.progress.refresh()
 
 
 class RunLog:

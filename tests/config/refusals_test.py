@@ -45,6 +45,13 @@ def test_the_step_limit_admits_every_preset():
         assert scene.steps_per_pass <= R.MAX_STEPS
 
 
+def test_a_trajectory_frame_more_often_than_every_step_is_refused():
+    dt = tiny_scene().dt
+    text = refusal(f"run.dump_every={dt / 1000:g}")
+    assert "run.dump_every" in text and "shorter than one step" in text
+    assert tiny_scene(f"run.dump_every={dt:g}").run.dump_every == pytest.approx(dt)  # every step: allowed
+
+
 @pytest.mark.parametrize("seed", [2 ** 63, 2 ** 64, 2 ** 70])
 def test_a_seed_beyond_64_bits_is_refused(seed):
     text = refusal(f"seed={seed}")

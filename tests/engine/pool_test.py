@@ -120,3 +120,49 @@ def test_a_parked_set_comes_back_holding_only_zeros_and_its_constants():
     assert np.allclose(state.box.to_numpy(), [box.lx, box.ly, box.lz])
     assert np.allclose(grid.inv_cell_size.to_numpy(), [grid.ncx / box.lx, grid.ncy / box.ly, grid.ncz / box.lz])
     pool.free_parked()
+
+
+def signature(obj) -> tuple:
+    """Every plain value an object holds besides its fields: what the kernels can bake in."""
+    from taichi.lang.field import Field
+    out = []
+    for name, v in sorted(vars(obj).items()):
+        if name.startswith("_pool") or name in ("pool_fields", "_tree", "permuted") or isinstance(v, Field):
+            continue
+        out.append((name, repr(v)))
+    return tuple(out)
+
+
+def test_every_value_the_kernels_can_bake_in_is_in_the_layout_key():
+    """Objects built with every switch flipped: whenever two differ in any plain attribute, their
+    layout keys differ too (an attribute missing from a key would reuse kernels compiled for
+    another value)."""
+    from bladeseg import runtime
+    from bladeseg.effects import Effects
+    from bladeseg.engine.fields import CellGrid, ParticleState
+    real = runtime.current().real
+    box, other_box = Box(0.05, 0.1, 0.06), Box(0.05, 0.1, 0.07)
+    contacts = [ContactModel(2e-3, 0.8, 0.4), ContactModel(2e-3, 0.8, 0.4, normal_clamp=True),
+                ContactModel(2e-3, 0.8, 0.4, kinematic_mass="sphere")]
+    effects = [Effects(), Effects(friction=False), Effects(rotation=False), Effects(gravity=False),
+               Effects(kinematic=False), Effects(images=True)]
+    made = []
+    for n in (10, 11):
+        for b in (box, other_box):
+            for c in contacts:
+                for e in effects:
+                    made.append((ParticleState.layout(n, real, e, b, c), ParticleState(n, real, e, b, c)))
+            for cutoff in (0.01, 0.012):
+                made.append((CellGrid.layout(n, b, cutoff), CellGrid(n, b, cutoff)))
+        for cap in (4, 5):
+            for fx in (True, False):
+                for rot in (True, False):
+                    made.append((NeighborRows.layout(n, cap, real, fx, rot), NeighborRows(n, cap, real, fx, rot)))
+    by_key = {}
+    for key, obj in made:
+        by_key.setdefault(key, set()).add((type(obj).__name__, signature(obj)))
+    for key, sigs in by_key.items():
+        assert len(sigs) == 1, f"one layout key, objects that differ: {key}"
+    assert len(by_key) == len(made), "each variation is its own layout"
+    for _, obj in made:
+        obj.destroy()

@@ -36,3 +36,21 @@ def test_no_bar_without_a_kernel_or_without_ipywidgets(monkeypatch, no_tty):
     fake_ipython(monkeypatch, "ZMQInteractiveShell")
     monkeypatch.setitem(sys.modules, "ipywidgets", None)  # not installed: rich would only warn
     assert not Display(None, console=True).rich
+
+
+def test_in_jupyter_the_bar_has_no_refresh_thread(monkeypatch, no_tty):
+    """A refresh thread draws inside rich's output widget; a frame displayed by the run
+    while it is in there would land in the progress widget (seen as a missing watcher frame
+    under load). In Jupyter the bar is redrawn by the run's own updates only."""
+    pytest.importorskip("ipywidgets")
+    fake_ipython(monkeypatch, "ZMQInteractiveShell")
+    display = Display(None, console=True)
+    monkeypatch.setattr(display, "jupyter", True)
+    from rich.progress import Progress
+    made = {}
+
+    def start(self):
+        made["progress"] = self  # not started: no widget needed for this check
+    monkeypatch.setattr(Progress, "start", start)
+    with display:
+        assert made["progress"].live.auto_refresh is False

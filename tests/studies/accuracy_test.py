@@ -171,5 +171,4 @@ def test_command_refuses_bad_values_and_a_missing_study():
     from bladeseg.errors import UsageError
     with pytest.raises(UsageError, match="KNOB=V1,V2"):
         _command(["study", "accuracy", "--values", "tc_over_dt"])
-    with pytest.raises(UsageError, match="bladeseg study accuracy"):
-        _command(["study"])
+    assert _command(["study"]) == 2  # without its subcommand: the help, listing the studies
