@@ -113,10 +113,8 @@ def test_every_notebook_has_its_check():
     assert sorted(CHECKS) == [p.name for p in NOTEBOOKS]
 
 
-# The accuracy notebook's FAST run settles three beds and takes about two minutes on 2 shared cores
-# (docs/measurements/2026-12-17-notebooks.md): beyond CI's time budget; the study itself is
-# tested in tests/studies/accuracy_test.py.
-LONG = {"04-accuracy-vs-cost.ipynb"}
+# Every notebook runs in CI in its FAST mode (the accuracy notebook's FAST mode: 3 runs of 1 pass).
+LONG: set = set()
 
 
 @pytest.mark.slow
