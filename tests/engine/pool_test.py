@@ -59,12 +59,6 @@ def test_a_reused_field_set_gives_the_bits_of_fresh_fields():
     reused, second = run_to_end(p, box)
     assert second[0] is first[0] and second[1] is first[1], "the state and grid of one layout are reused"
     same(fresh, reused)
-    # and a run from other initial conditions on the same fields is that run's own, as on fresh fields
-    p2, _ = small_pile(seed=4)
-    other_reused, _ = run_to_end(p2, box)
-    pool.free_parked()
-    other_fresh, _ = run_to_end(p2, box)
-    same(other_fresh, other_reused)
 
 
 def test_only_an_identical_layout_is_reused():

@@ -92,6 +92,10 @@ def assert_same_state(a, b, label):
     assert differ == [], f"{label}: {differ} differ"
 
 
+THREADS = tuple(int(t) for t in os.environ.get("BLADESEG_TEST_THREADS", "2").split(","))
+"""Thread counts compared with 1: 2 in CI; ``BLADESEG_TEST_THREADS=2,3`` adds 3 (docs/engine.md)."""
+
+
 @pytest.mark.slow
 def test_one_two_and_three_threads_are_bit_identical(tmp_path):
     one, state1, metrics1 = run_config(tmp_path, "f64", 1)
@@ -100,14 +104,14 @@ def test_one_two_and_three_threads_are_bit_identical(tmp_path):
     assert one["rebuilds"] > 100 and one["spinning"] > 100 and one["history"] > 100, one
     for key in ("state.position", "state.velocity", "state.angular_velocity", "rows.history"):
         assert key in state1, key
-    for threads in (2, 3):
+    for threads in THREADS:
         report, state, metrics = run_config(tmp_path, "f64", threads)
         assert report["rebuilds"] == one["rebuilds"], (threads, report, one)
         assert_same_state(state1, state, f"{threads} threads vs 1")
         same_metrics(metrics, metrics1)
 
 
-@pytest.mark.slow
+@pytest.mark.long  # CI: f64 resumes bit-exact after a crash, Ctrl-C and SIGKILL (run_test)
 def test_single_precision_with_one_thread_resumes_bit_exact(tmp_path):
     """A crash after pass 2 is recorded, resumed from pass 1's checkpoint, in
     f32 and with one thread (tests/sim/run_test.py resumes f64 with 2)."""

@@ -125,6 +125,7 @@ def kill_times(n: int, seed: int, reference) -> list:
     return [rng.uniform(0.0, 1.2 * span) for _ in range(n)]
 
 
+@pytest.mark.long  # CI: a checkpoint that dies half written (every way), the Ctrl-C/SIGKILL resumes of run_test
 def test_a_run_killed_at_random_moments_resumes_to_the_uninterrupted_result(reference, tmp_path):
     for k, when in enumerate(kill_times(1, 12, reference)):
         killed_then_resumed(reference, tmp_path / f"trial{k}", when)

@@ -227,6 +227,7 @@ def test_tracer_bands_nobody_starts_in_record_empty_tracks(tmp_path):
     assert list(d["n_tracers"]) == [0, 0] and np.isnan(d["mean_dy_over_hb"]).all()
 
 
+@pytest.mark.long  # CI: resume bit-exact in run_test, the trajectory writer's crash and Ctrl-C resumes
 def test_kill_mid_pass_and_resume_is_bit_exact_for_every_flow_file(straight, tmp_path):
     """In another process: a checkpoint in the middle of pass 1 (step +500, a
     sampling step), then SIGKILL in the middle of pass 2 (step +1500), after

@@ -314,7 +314,7 @@ def mixed_bed_spread(scene, particles, rng, draws=1000):
     return float(np.std(draws_y))
 
 
-@pytest.mark.slow
+@pytest.mark.long  # beyond CI's time budget: ten passes of the tiny preset
 def test_tiny_run_segregates(tmp_path):
     """Large particles rise, tested against the null hypothesis that the blade
     does not sort by size. Without a size-selective mechanism the blade could

@@ -158,7 +158,8 @@ def test_each_damaged_or_foreign_entry_is_refused_naming_the_file(tmp_path, good
     assert str(err.value).startswith(f"{path} is damaged: ") and "\n" not in str(err.value)
 
 
-@pytest.mark.parametrize("damage", ["truncated", "NaN position", "other key"])
+@pytest.mark.parametrize("damage", [pytest.param("truncated", marks=pytest.mark.long), "NaN position",
+                                    pytest.param("other key", marks=pytest.mark.long)])
 def test_a_damaged_entry_warns_once_resettles_and_is_replaced(cache, good_entry, damage):
     _, _, state = good_entry
     sc = scene()

@@ -33,6 +33,7 @@ G = 9.8
 
 
 @pytest.mark.physics
+@pytest.mark.long  # beyond CI's time budget (every run in CI settles its bed through the cache code)
 def test_poured_bed_settles():
     sc = S.preset("tiny").with_overrides([
         "contact.contact_time=0.5e-3", "numerics.tc_over_dt=50", "bed.depth_over_dL=3",

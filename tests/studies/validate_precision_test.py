@@ -33,7 +33,7 @@ def analytic_comparisons(checks):
             if c["expected"] != 0 and c["tolerance"] > 0}
 
 
-@pytest.mark.slow
+@pytest.mark.long  # CI's f32 pass runs every physics check in f32
 def test_f32_gives_the_f64_values_of_the_analytic_cases():
     here = runtime.current().precision
     other = "f32" if here == "f64" else "f64"

@@ -112,7 +112,7 @@ def test_dask_local_cluster_gives_the_bits_of_local_processes(reference, tmp_pat
         assert_same_run(reference / "runs" / run_id, out / "runs" / run_id)
 
 
-@pytest.mark.slow
+@pytest.mark.long  # CI: the Dask cluster's bits test; kill-and-continue: the local sweep's test
 def test_killed_worker_and_terminated_run_both_continue_from_their_checkpoints(reference, tmp_path):
     """SIGKILL the Dask worker process after pass 1: its run's child dies with
     it and the scheduler gives the task to the restarted worker, which resumes
