@@ -17,7 +17,7 @@ from bladeseg import kinds as K
 from bladeseg import runtime
 from bladeseg.contact import MIN_STEPS_PER_CONTACT, ContactModel
 from bladeseg.effects import Effects
-from bladeseg.engine import pool
+import bladeseg.engine.pool as pool
 from bladeseg.engine.fields import CellGrid, NeighborRows, ParticleState, as_field_dtype
 from bladeseg.errors import CapacityError, InvalidStateError
 from bladeseg.particles import ParticleArrays

@@ -92,7 +92,16 @@ def check_study(nb, out: Path):
     assert [r.split("|")[1].strip() for r in rows] == ["tiny_blade.height_ratio-2.5", "tiny_blade.height_ratio-4"]
     assert [r.split("|")[3].strip() for r in rows] == ["2.5", "4"]
     assert "{'queued': 0, 'running': 0, 'done': 2, 'failed': 0}" in text_of(nb)
-    assert len(outputs(nb, "image/png")) >= 4                             # the sweep's and one run's figures
+    # every figure of the collection is drawn or named with the reason it is not (two passes resolve no
+    # tau: the collapse and the scaling say why); Y_CM(N) of the cases and the mean speed are drawn
+    from bladeseg.sweep.collect_figures import FIGURE_NAMES
+    text = text_of(nb)
+    (line,) = [ln for ln in text.splitlines() if ln.startswith("drawn: ")]
+    drawn = set(line[len("drawn: "):].split(", "))
+    skipped = {name for name in FIGURE_NAMES if f"{name}: not drawn (" in text}
+    assert drawn | skipped == set(FIGURE_NAMES) and not drawn & skipped, (drawn, skipped)
+    assert {"ycm", "mean_speed"} <= drawn
+    assert len(outputs(nb, "image/png")) >= len(drawn) + 1               # and one run's own figures
 
 
 def check_accuracy(nb, out: Path):
