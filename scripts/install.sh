@@ -31,6 +31,8 @@ externally_managed() {
   "$1" - <<'PYEOF'
 import os, sys, sysconfig
 in_env = sys.prefix != sys.base_prefix or os.environ.get("CONDA_PREFIX") == sys.prefix
+# pip's own override (PIP_BREAK_SYSTEM_PACKAGES=1): the Python accepts the install as before
+in_env = in_env or os.environ.get("PIP_BREAK_SYSTEM_PACKAGES", "").lower() in ("1", "true", "yes", "on")
 marker = os.path.join(sysconfig.get_path("stdlib"), "EXTERNALLY-MANAGED")
 sys.exit(0 if (not in_env and os.path.exists(marker)) else 1)
 PYEOF
