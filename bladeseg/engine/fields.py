@@ -191,13 +191,17 @@ class NeighborRows:
         self.needed, self.lost = ti.field(ti.i32), ti.field(ti.i32)
         fb.place(self.needed, self.lost)
         self._tree = fb.finalize()
+        self.write_constants()
 
     @staticmethod
     def layout(n: int, capacity: int, real, friction: bool, rotation: bool) -> tuple:
         return ("rows", int(n), int(capacity), real, bool(friction), bool(rotation))
 
     def write_constants(self):
-        """Nothing beyond zeros."""
+        """Nothing beyond zeros; the write is a host access, which makes Taichi check the fields
+        made since its last check now: a set destroyed unused (never launched with) would
+        otherwise be checked later, after its memory is gone, and fail a later engine's start."""
+        self.needed[None] = 0
 
     def destroy(self):
         self._tree.destroy()
