@@ -3,7 +3,13 @@ run tests use, and the comparison of two metric series."""
 import functools
 import math
 
+import numpy as np
+
+from bladeseg import kinds as K
 from bladeseg import config as S
+from bladeseg.contact import ContactModel
+from bladeseg.particles import ParticleArrays
+from bladeseg.space import Box
 from bladeseg.io.metrics import TIMING_COLUMNS
 
 TIMING = set(TIMING_COLUMNS)
@@ -126,3 +132,25 @@ def fake_run_dir(path, passes=6, flow=True):
                tracks=tracks, bump={"z_rel": bz, "height": height, "level": level, "bump_height": bump_height},
                layer={"z": lz, "thickness": thickness, "blade_z": blade_z})
     return out
+
+
+# a pile of free spheres over a floor of frozen ones (the engine's unit tests)
+SOFT = ContactModel(contact_time=2e-3, restitution=0.8, friction=0.4)
+
+
+def small_pile(n_side=4, seed=0, jitter=0.3):
+    rng = np.random.default_rng(seed)
+    r = 2e-3
+    s = 2.05 * r
+    L = 6 * s
+    idx = np.array([(i, j, k) for i in range(n_side) for j in range(n_side) for k in range(n_side)], float)
+    pos = (idx + 0.5) * s + rng.uniform(-jitter, jitter, idx.shape) * 0.02 * r
+    pos[:, 1] += 2 * r
+    rad = r * rng.uniform(0.9, 1.0, len(pos))
+    kind = np.where(rng.random(len(pos)) < 0.5, K.SMALL, K.LARGE)
+    # a floor of frozen spheres
+    fx, fz = np.meshgrid((np.arange(12) + 0.5) * L / 12, (np.arange(12) + 0.5) * L / 12)
+    floor = np.stack([fx.ravel(), np.full(fx.size, 1e-3), fz.ravel()], 1)
+    p = ParticleArrays(np.vstack([pos, floor]), np.concatenate([rad, np.full(len(floor), 1e-3)]),
+                       np.concatenate([kind, np.full(len(floor), K.WALL)]))
+    return p, Box(L, 0.1, L)
