@@ -22,6 +22,9 @@ class Effects:
     # Not physics: count each particle's periodic wraps in x and z (the image
     # flags of the trajectory dump); on only when a scene writes one.
     images: bool = False
+    # Particles at rest sleep: not integrated, their mutual contacts not
+    # evaluated (bladeseg.sleep); the engine then needs SleepParams.
+    sleep: bool = False
 
     @classmethod
     def names(cls):

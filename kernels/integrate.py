@@ -19,6 +19,7 @@ import taichi as ti
 from bladeseg.kinds import FIRST_KINEMATIC, WALL
 
 from .forces import partner_share, sum_pair_forces
+from .sleep import count_calm, stays_asleep
 from .space import minimum_image, wrap_periodic, wraps
 from .status import INVALID_STATE, NEEDS_REBUILD
 
@@ -32,29 +33,21 @@ def is_finite(x):
 
 
 @ti.func
-def advance(i, s: ti.template(), nl: ti.template(), dt, t_next, g, half_skin_sq, half_kin_skin_sq):
+def advance(i, s: ti.template(), nl: ti.template(), dt, t_next, g, half_skin_sq, half_kin_skin_sq, sp, stale):
     """Symplectic Euler for free particle i, prescribed motion for kinematic ones,
-    then the rebuild and validity checks of the new position."""
+    then the rebuild and validity checks of the new position. With the sleep
+    effect a sleeper is left where it is unless it wakes (kernels/sleep.py)."""
     # wall spheres are frozen: nothing moves, nothing to check
     if s.kind[i] != WALL:
         p = s.position[i]
         allowed = half_skin_sq
         if s.kind[i] < FIRST_KINEMATIC:
-            dtr = ti.cast(dt, s.real)
-            f_share, t_share = partner_share(i, s, nl)
-            force = s.force[i] + f_share
-            v = s.velocity[i]
-            if ti.static(s.gravity):
-                v += (force * s.inv_mass[i] + g) * dtr
-            else:
-                v += force * s.inv_mass[i] * dtr
-            s.velocity[i] = v
-            unwrapped = p + ti.cast(v, ti.f64) * dt
-            p = wrap_periodic(unwrapped, s.box[None][0], s.box[None][2])
-            if ti.static(s.images):
-                s.image[i] += wraps(unwrapped, p, s)
-            if ti.static(s.rotation):
-                s.angular_velocity[i] += (s.torque[i] + t_share) * s.inv_inertia[i] * dtr
+            awake = True
+            if ti.static(s.sleep):
+                if s.asleep[i] != 0:
+                    awake = not stays_asleep(i, s, nl, g, sp, stale)
+            if awake:
+                p = integrate_free(i, p, s, nl, dt, g, sp)
         else:
             if ti.static(s.kinematic):
                 unwrapped = s.anchor[i] + s.prescribed_velocity[i] * t_next
@@ -73,17 +66,43 @@ def advance(i, s: ti.template(), nl: ti.template(), dt, t_next, g, half_skin_sq,
             ti.atomic_min(s.bad_index[None], i)
 
 
+@ti.func
+def integrate_free(i, p_old, s: ti.template(), nl: ti.template(), dt, g, sp):
+    """One symplectic Euler step of free particle i from position p_old; returns
+    the new (wrapped) position. With the sleep effect, counts its calm."""
+    dtr = ti.cast(dt, s.real)
+    f_share, t_share = partner_share(i, s, nl)
+    force = s.force[i] + f_share
+    v = s.velocity[i]
+    if ti.static(s.gravity):
+        v += (force * s.inv_mass[i] + g) * dtr
+    else:
+        v += force * s.inv_mass[i] * dtr
+    s.velocity[i] = v
+    unwrapped = p_old + ti.cast(v, ti.f64) * dt
+    p = wrap_periodic(unwrapped, s.box[None][0], s.box[None][2])
+    if ti.static(s.images):
+        s.image[i] += wraps(unwrapped, p, s)
+    if ti.static(s.rotation):
+        s.angular_velocity[i] += (s.torque[i] + t_share) * s.inv_inertia[i] * dtr
+    if ti.static(s.sleep):
+        count_calm(i, s, force + s.mass[i] * g, p, sp)
+    return p
+
+
 @ti.kernel
 def step(s: ti.template(), nl: ti.template(), dt: ti.f64, t_next: ti.f64,
-         gravity: ti.types.vector(3, ti.f64), half_skin_sq: ti.f64, half_kin_skin_sq: ti.f64) -> ti.i32:
-    """One time step: pair forces, then integration. Returns the status word."""
+         gravity: ti.types.vector(3, ti.f64), half_skin_sq: ti.f64, half_kin_skin_sq: ti.f64,
+         sp: ti.types.vector(6, ti.f64), stale: ti.i32) -> ti.i32:
+    """One time step: pair forces, then integration. Returns the status word.
+    ``sp`` and ``stale``: the sleep effect's arguments (kernels/sleep.py)."""
     s.status[None] = 0
     s.bad_index[None] = s.n
     for i in range(s.n):
-        sum_pair_forces(i, s, nl, dt)
+        sum_pair_forces(i, s, nl, dt, stale)
     g = ti.cast(gravity, s.real)
     for i in range(s.n):
-        advance(i, s, nl, dt, t_next, g, half_skin_sq, half_kin_skin_sq)
+        advance(i, s, nl, dt, t_next, g, half_skin_sq, half_kin_skin_sq, sp, stale)
     return s.status[None]
 
 

@@ -126,12 +126,14 @@ def settle_cache_key(scene) -> str:
     ``effects`` gravity, friction, rotation and wall; the ``preparation`` fields
     of its start mode (``blade_start_time`` for "time"; ``rest_kinetic_energy``
     and ``max_settle_time`` for "rest"); and the builder's version.
-    Left out: ``name``, ``blade.speed``, ``numerics`` arch/threads/skin, ``run``."""
+    Left out: ``name``, ``blade.speed``, ``numerics`` arch/threads/skin, ``run``,
+    ``effects.sleep`` and ``sleep`` (beds settle awake; sleeping starts with the blade)."""
     bed = dataclasses.asdict(scene.bed)
     bed["polydispersity"] = scene.polydispersity_effective
     effects = dataclasses.asdict(scene.effects)
     for folded in ("blade", "polydispersity"):  # folded into blade.enabled and bed above
         effects.pop(folded)
+    effects.pop("sleep")  # the bed settles awake: sleeping starts with the blade
     prep = scene.preparation
     preparation = ({"start": "time", "blade_start_time": prep.blade_start_time} if prep.start == "time"
                    else {"start": prep.start, "rest_kinetic_energy": prep.rest_kinetic_energy,

@@ -12,11 +12,13 @@ scene's declared checks, and the scene description imports the builder.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
+from typing import Optional
 
 from bladeseg.contact import ContactModel
 from bladeseg.effects import Effects
-
+from bladeseg.sleep import SleepParams
 
 
 @dataclass(frozen=True)
@@ -31,13 +33,17 @@ class EngineInputs:
     skin: float                               # Verlet skin [m]
     blade_speed: float                        # v_b [m/s] along +z, once the blade moves
     kinematic_speed: float                    # fastest kinematic sphere [m/s] (0 without a blade)
+    sleep: Optional[SleepParams] = None       # with effects.sleep: when particles at rest sleep
 
     def engine_kwargs(self, blade_moving: bool = False) -> dict:
         """Keyword arguments of ``Engine(particles, box, contact, **kwargs)``;
-        the blade stands still while the bed settles (``blade_moving=False``)."""
-        return dict(dt=self.dt, effects=self.effects, density=self.density,
+        the blade stands still while the bed settles (``blade_moving=False``),
+        and the bed settles awake: sleeping is on only with the blade moving."""
+        sleeping = self.effects.sleep and blade_moving
+        return dict(dt=self.dt, effects=replace(self.effects, sleep=sleeping), density=self.density,
                     blade_velocity=(0.0, 0.0, self.blade_speed if blade_moving else 0.0),
-                    gravity=self.gravity, skin=self.skin, kinematic_speed=self.kinematic_speed)
+                    gravity=self.gravity, skin=self.skin, kinematic_speed=self.kinematic_speed,
+                    sleep=self.sleep if sleeping else None)
 
 
 def engine_inputs(scene) -> EngineInputs:
@@ -45,12 +51,25 @@ def engine_inputs(scene) -> EngineInputs:
     effects from ``effects`` (``kinematic`` on when a wall or a blade is
     built, ``images`` when the run writes a trajectory), ``dt = t_c /
     numerics.tc_over_dt``, gravity ``(0, -g, 0)`` (0
-    with the effect off), ``numerics.skin`` and ``blade.speed``."""
+    with the effect off), ``numerics.skin``, ``blade.speed``, and with
+    ``effects.sleep`` the ``[sleep]`` table in SI units (:func:`sleep_params`)."""
     c, e = scene.contact, scene.effects
     contact = ContactModel(c.contact_time, c.restitution, c.friction, c.normal_clamp, c.kinematic_mass)
     effects = Effects(gravity=e.gravity, friction=e.friction, rotation=e.rotation,
-                      kinematic=scene.has_wall or scene.has_blade, images=scene.run.dump_every > 0)
+                      kinematic=scene.has_wall or scene.has_blade, images=scene.run.dump_every > 0,
+                      sleep=e.sleep)
     return EngineInputs(contact=contact, effects=effects, dt=scene.dt, density=scene.bed.density,
                         gravity=(0.0, -scene.gravity, 0.0), skin=scene.numerics.skin,
                         blade_speed=scene.blade.speed,
-                        kinematic_speed=scene.blade.speed if scene.has_blade else 0.0)
+                        kinematic_speed=scene.blade.speed if scene.has_blade else 0.0,
+                        sleep=sleep_params(scene) if e.sleep else None)
+
+
+def sleep_params(scene) -> SleepParams:
+    """The scene's ``[sleep]`` table in SI units: speeds in ``sqrt(g d_mean)``,
+    times in ``sqrt(d_mean / g)``, forces in ``m g`` (per unit mass: ``g``),
+    distances in ``h``."""
+    sl, g, d = scene.sleep, scene.gravity, scene.d_mean
+    return SleepParams(speed=sl.speed * math.sqrt(g * d), calm_time=sl.calm_time * math.sqrt(d / g),
+                       force_change=sl.force_change * g, wake_ahead=sl.wake_ahead * scene.h,
+                       wake_behind=sl.wake_behind * scene.h)

@@ -1,5 +1,6 @@
 """``bladeseg study accuracy``: what accuracy costs in time (:mod:`bladeseg.studies.accuracy`);
-``bladeseg study stability``: the hard-case matrix (:mod:`bladeseg.studies.stability`)."""
+``bladeseg study stability``: the hard-case matrix (:mod:`bladeseg.studies.stability`);
+``bladeseg study sleep``: what sleeping saves, paired (:mod:`bladeseg.studies.sleep_cost`)."""
 from __future__ import annotations
 
 import sys
@@ -30,7 +31,9 @@ def register(subparsers):
                + ". Expected wall time on 2 CPU threads, nothing cached: --quick about 1.5 minutes; "
                  "the default (demo, all knobs, 3 passes) about 20 minutes.",
         examples=(("bladeseg study accuracy --quick", "seconds per run, about 1.5 min in all"),
-                  ("bladeseg study accuracy --knobs dt,skin --passes 2", "two knobs of the demo")),
+                  ("bladeseg study accuracy --knobs tc_over_dt,precision --passes 2", "two knobs of the demo"),
+                  ("bladeseg study accuracy --knobs sleep --values sleep=off,on,on+speed3e-3 --seeds 3",
+                   "sleeping at two thresholds against three reference seeds")),
         exit_notes={1: "a run of the study failed"})
     a.add_argument("--quick", action="store_true",
                    help="base scene tiny, 2 passes, quick knob values (seconds per run)")
@@ -48,6 +51,7 @@ def register(subparsers):
     a.add_argument("--arch", default="cpu", help="Taichi backend (default cpu)")
     a.set_defaults(handler=run)
     register_stability(which)
+    register_sleep(which)
 
 
 def register_stability(which):
@@ -71,6 +75,51 @@ def register_stability(which):
     s.add_argument("--out", default="outputs/stability", help="output directory (default outputs/stability)")
     s.add_argument("--threads", type=int, default=None, help="CPU threads (default: Taichi's)")
     s.set_defaults(handler=run_stability)
+
+
+def register_sleep(which):
+    """``study sleep``: the sleep effect's cost, paired."""
+    s = which.add_parser(
+        "sleep", help="wall time with and without sleeping particles, paired in one process",
+        description="From one settled bed, run blade passes with and without the sleep effect side by side, "
+                    "in alternating chunks, and report per pass the wall time of each, the speed-up (median "
+                    "and range over the chunks), the awake fraction, Y_CM of each and the largest overlaps. "
+                    "The scene's [sleep] table (--set sleep.speed=...) sets the thresholds. Error against the "
+                    "seed noise: 'bladeseg study accuracy --knobs sleep'.",
+        examples=(("bladeseg study sleep --preset demo --passes 2", "the demo, about 1 min"),
+                  ("bladeseg study sleep --preset h5.7-r2.5 --passes 1 --out outputs/sleep",
+                   "the study's shallow case: one pass each, about 20 min on 2 cores")))
+    s.add_argument("--preset", default="demo", help="scene preset (default demo)")
+    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scene key (repeatable)")
+    s.add_argument("--passes", type=int, default=1, help="passes of each (default 1)")
+    s.add_argument("--chunks", type=int, default=20, help="alternating chunks per pass (default 20)")
+    s.add_argument("--out", default=None, help="also write sleep.json and sleep.md here")
+    s.add_argument("--json", action="store_true", help="print JSON instead of the Markdown table")
+    s.add_argument("--threads", type=int, default=None, help="CPU threads (default: Taichi's)")
+    s.set_defaults(handler=run_sleep)
+
+
+def run_sleep(args) -> int:
+    """Exit status 2 for a scene or option the study refuses."""
+    import json
+    from bladeseg import config as S
+    from bladeseg import runtime
+    from bladeseg.errors import ConfigError
+    from bladeseg.studies import sleep_cost as SC
+    if args.passes < 1 or args.chunks < 1:
+        raise UsageError("--passes and --chunks must be >= 1")
+    try:
+        scene = S.preset(args.preset).with_overrides(list(args.set))
+    except (ConfigError, KeyError, ValueError) as err:
+        raise UsageError(str(err)) from None
+    if runtime.current() is None:
+        runtime.init(arch="cpu", precision=scene.numerics.precision, threads=args.threads)
+    result = SC.sleep_cost(scene, args.passes, args.chunks,
+                           log=lambda m: print(m, file=sys.stderr, flush=True))
+    print(json.dumps(result, indent=1) if args.json else SC.markdown(result))
+    for path in SC.write(result, args.out):
+        print(f"wrote {path}", file=sys.stderr)
+    return 0
 
 
 def run_stability(args) -> int:

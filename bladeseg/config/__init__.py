@@ -44,12 +44,12 @@ from bladeseg.config.scene import Scene
 from bladeseg.config.sections import (
     GRAVITY, KINEMATIC_MASSES, MAX_PACKING_FRACTION, MIN_STEPS_PER_CONTACT, SECTIONS, START_MODES,
     TANGENTIAL_RATIO, WALL_LATTICES, BedSpec, BladeSpec, ContactSpec, DomainSpec, EffectsSpec,
-    NumericsSpec, PreparationSpec, RecordSpec, RunSpec, WallSpec, damping_rate, stiffness_per_mass)
+    NumericsSpec, PreparationSpec, RecordSpec, RunSpec, SleepSpec, WallSpec, damping_rate, stiffness_per_mass)
 from bladeseg.config.tomlio import TOP_LEVEL_KEYS, VALID_KEYS
 
 __all__ = [
     "BedSpec", "DomainSpec", "WallSpec", "BladeSpec", "ContactSpec",
-    "NumericsSpec", "EffectsSpec", "PreparationSpec", "RecordSpec", "RunSpec", "Scene",
+    "NumericsSpec", "EffectsSpec", "PreparationSpec", "RecordSpec", "RunSpec", "SleepSpec", "Scene",
     "ParticleCounts", "WallLattice", "BladeLayout", "BedGrid",
     "wall_lattice", "blade_layout", "bed_grid", "estimate_counts", "estimate_cost",
     "build_particles", "build_box", "settle_cache_key",

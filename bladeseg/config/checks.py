@@ -132,6 +132,7 @@ def consistency_errors(scene) -> tuple[list[str], list[str]]:
                       f">= dt (a frame is about 200 bytes per particle in both formats)")
     errors += species_errors(scene)
     errors += contact_softness_errors(scene)
+    errors += sleep_errors(scene)
     if scene.has_blade and scene.blade.speed * scene.dt > MAX_BLADE_STEP * d_min:
         errors.append(
             f"numerics.tc_over_dt = {scene.numerics.tc_over_dt:g} with blade.speed = {scene.blade.speed:g} m/s: "
@@ -154,6 +155,28 @@ def consistency_errors(scene) -> tuple[list[str], list[str]]:
             f"preparation.max_settle_time = {p.max_settle_time:g} s is less than twice the free-fall time "
             f"of the initial grid ({scene.rest_check_after:.2f} s): the bed cannot be at rest by then")
     return errors, notes
+
+
+def sleep_errors(scene) -> list[str]:
+    """``effects.sleep`` needs gravity (its force threshold is in units of the
+    weight), and a wake zone that reaches past the blade and one bed sphere:
+    a sleeper must wake before the blade can touch it."""
+    if not scene.effects.sleep:
+        return []
+    if not scene.effects.gravity:
+        return ["effects.sleep needs effects.gravity: its force threshold sleep.force_change is a fraction of "
+                "each particle's weight m g, and a bed without gravity has no rest to sleep in"]
+    errors = []
+    if scene.has_blade:
+        least = 0.5 * scene.blade.diameter + scene.d_max
+        for key in ("wake_ahead", "wake_behind"):
+            value = getattr(scene.sleep, key)
+            if value * scene.h < least * (1.0 - REL_TOL):
+                errors.append(
+                    f"sleep.{key} = {value:g} h = {value * scene.h * 1e3:.2f} mm lets a sleeping sphere within "
+                    f"reach of the blade (half a blade sphere plus the largest bed diameter: {least * 1e3:.2f} mm); "
+                    f"use sleep.{key} >= {least / scene.h:.3g}")
+    return errors
 
 
 def species_errors(scene) -> list[str]:

@@ -20,7 +20,7 @@ from bladeseg.config.params import Check, param, section
 from bladeseg.errors import ConfigError, DamagedFileError
 from bladeseg.config.sections import (
     GRAVITY, BedSpec, BladeSpec, ContactSpec, DomainSpec, EffectsSpec, NumericsSpec, PreparationSpec,
-    RecordSpec, RunSpec, WallSpec)
+    RecordSpec, RunSpec, SleepSpec, WallSpec)
 
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]*$")
 """What a scene name may be: usable as a folder name."""
@@ -53,6 +53,7 @@ class Scene:
     preparation: PreparationSpec = section(PreparationSpec)
     run: RunSpec = section(RunSpec)
     record: RecordSpec = section(RecordSpec)
+    sleep: SleepSpec = section(SleepSpec)
 
     # ---- geometry [m] ----
     @property

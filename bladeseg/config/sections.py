@@ -181,6 +181,8 @@ class EffectsSpec:
     wall: bool = param(True, "-", "build the bottom wall of frozen spheres")
     blade: bool = param(True, "-", "build and move the blade (blade.enabled too)")
     polydispersity: bool = param(True, "-", "draw diameters in [(1-p) d, (1+p) d]; off: exactly d")
+    sleep: bool = param(False, "-", "particles at rest sleep (not integrated) outside the blade's wake zone; "
+                                    "the [sleep] table sets when")
 
 
 @dataclass(frozen=True)
@@ -225,6 +227,21 @@ class RunSpec:
         TRAJECTORY_FORMATS, "-", "trajectory formats: dump (one LAMMPS dump, OVITO), vtk (a VTK series, ParaView)",
         Check(lambda v: 1 <= len(v) == len(set(v)) and set(v) <= set(TRAJECTORY_FORMATS),
               "{key} lists one or both of " + ", ".join(map(repr, TRAJECTORY_FORMATS)) + ", got {value!r}"))
+
+
+@dataclass(frozen=True)
+class SleepSpec:
+    """When a particle at rest sleeps, and where the blade keeps it awake
+    (``effects.sleep``; :mod:`bladeseg.sleep`). In units of the scene:
+    speeds of ``sqrt(g d_mean)``, times of ``sqrt(d_mean / g)``, forces of the
+    particle's weight ``m g``, distances of the bed depth ``h``."""
+    speed: float = param(1e-3, "sqrt(g d_mean)", "calm below this speed, |v| and |omega| R", positive())
+    calm_time: float = param(2.0, "sqrt(d_mean/g)", "calm this long, then asleep", positive())
+    force_change: float = param(0.05, "m g", "a change of the net force beyond this breaks the calm or wakes "
+                                             "a sleeper", positive())
+    wake_ahead: float = param(1.5, "h", "every particle this far ahead of the blade's centre is awake",
+                              at_least(0.0, "a non-negative multiple of h"))
+    wake_behind: float = param(0.5, "h", "and this far behind it", at_least(0.0, "a non-negative multiple of h"))
 
 
 SPEC_TRACER_BANDS = ((0.877, 0.885), (0.614, 0.622), (0.177, 0.185))
@@ -275,6 +292,6 @@ class RecordSpec:
 SECTIONS: dict[str, type] = {
     "bed": BedSpec, "domain": DomainSpec, "wall": WallSpec, "blade": BladeSpec,
     "contact": ContactSpec, "numerics": NumericsSpec, "effects": EffectsSpec,
-    "preparation": PreparationSpec, "run": RunSpec, "record": RecordSpec,
+    "preparation": PreparationSpec, "run": RunSpec, "record": RecordSpec, "sleep": SleepSpec,
 }
 """Section name (TOML table) -> parameter group."""

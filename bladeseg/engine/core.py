@@ -15,16 +15,20 @@ import numpy as np
 
 from bladeseg import kinds as K
 from bladeseg import runtime
-from bladeseg.contact import MIN_STEPS_PER_CONTACT, ContactModel
+from bladeseg.contact import ContactModel
 from bladeseg.effects import Effects
 import bladeseg.engine.pool as pool
-from bladeseg.engine.fields import CellGrid, NeighborRows, ParticleState, as_field_dtype
+import bladeseg.engine.state_io as state_io
+from bladeseg.engine.fields import CellGrid, NeighborRows, ParticleState
+from bladeseg.engine.inputs import validate_inputs
+from bladeseg.sleep import SleepParams, blade_path, step_arguments
 from bladeseg.errors import CapacityError, InvalidStateError
 from bladeseg.particles import ParticleArrays
 from bladeseg.space import Box
 from bladeseg.kernels import forces as kf
 from bladeseg.kernels import integrate as ki
 from bladeseg.kernels import neighbor as kn
+from bladeseg.kernels import sleep as ksleep
 from bladeseg.kernels.status import StepStatus
 
 
@@ -56,6 +60,7 @@ class Engine:
                                  ``skin``, at most what keeps the cells as they are
     kinematic_speed : float      the prescribed speed the default kinematic skin is sized for
     neighbor_capacity : int      partners per row; grown automatically on overflow
+    sleep     : SleepParams      when particles at rest sleep; required with ``effects.sleep``
 
     Lists stay valid while every free particle has moved less than skin/2 and
     every kinematic one less than kinematic_skin/2 since the last rebuild:
@@ -69,15 +74,20 @@ class Engine:
                  dt: float | None = None, effects: Effects | None = None, density: float = 2500.0,
                  blade_velocity=(0.0, 0.0, 0.1), gravity=(0.0, -9.8, 0.0), skin: float | None = None,
                  kinematic_skin: float | None = None, kinematic_speed: float | None = None,
-                 neighbor_capacity: int | None = None, step: int = 0, state: dict | None = None):
+                 neighbor_capacity: int | None = None, step: int = 0, state: dict | None = None,
+                 sleep: SleepParams | None = None):
         self.rt = runtime.ensure_init()
         self.contact = contact or ContactModel()
         self.effects = effects or Effects()
+        if self.effects.sleep != (sleep is not None):
+            raise ValueError("the sleep effect needs its SleepParams (sleep=...), and only it takes them")
+        self.sleep = sleep
+        self.stale_pairs = True  # pair buffers not yet computed for these rows (kernels/sleep.py)
         self.box = box
         self.density = float(density)
         self.gravity = np.asarray(gravity, dtype=np.float64).reshape(3)
         self.blade_velocity = np.asarray(blade_velocity, dtype=np.float64).reshape(3)
-        self._validate(particles, dt, skin)
+        validate_inputs(self, particles, dt, skin)
         self.dt = float(dt) if dt is not None else self.contact.shortest_contact_time / 50.0
         free = ~particles.is_kinematic
         self.skin = float(skin) if skin is not None else 0.15 * 2.0 * float(particles.radius[free].min())
@@ -112,39 +122,6 @@ class Engine:
             self.rebuild()
 
     # ---------------------------------------------------------------- setup
-    def _validate(self, p: ParticleArrays, dt, skin):
-        if len(p) == 0:
-            raise ValueError("no particles")
-        if not np.all(np.isfinite(p.position)) or not np.all(np.isfinite(p.velocity)):
-            bad = int(np.nonzero(~np.isfinite(p.position).all(1) | ~np.isfinite(p.velocity).all(1))[0][0])
-            raise ValueError(f"particle {bad} has a non-finite position or velocity")
-        if not np.all(p.radius > 0) or not np.all(np.isfinite(p.radius)):
-            bad = int(np.nonzero(~(p.radius > 0) | ~np.isfinite(p.radius))[0][0])
-            raise ValueError(f"particle {bad} has radius {p.radius[bad]!r}; radii must be positive")
-        if not (self.density > 0 and np.isfinite(self.density)):
-            raise ValueError(f"density must be positive, got {self.density!r}")
-        if np.any((p.kind < 0) | (p.kind >= K.N_KINDS)):
-            raise ValueError(f"kind codes must be in 0..{K.N_KINDS - 1}")
-        if p.is_kinematic.all():
-            raise ValueError("every particle is kinematic: nothing to simulate")
-        if p.is_kinematic.any() and not self.effects.kinematic:
-            raise ValueError("the particles include wall/blade spheres but the 'kinematic' effect is off")
-        y = p.position[:, 1]
-        if np.any((y < 0) | (y > self.box.ly)):
-            bad = int(np.nonzero((y < 0) | (y > self.box.ly))[0][0])
-            raise ValueError(f"particle {bad} starts at y = {y[bad]:.4g} m, outside 0..{self.box.ly:.4g} m")
-        tc = self.contact.shortest_contact_time
-        if dt is not None:
-            if not (np.isfinite(dt) and dt > 0):
-                raise ValueError(f"time step dt must be positive, got {dt!r}")
-            if dt > tc / MIN_STEPS_PER_CONTACT:
-                raise ValueError(
-                    f"time step dt = {dt:.3g} s is longer than t_c / 5 = {tc / 5:.3g} s: a contact would "
-                    f"last fewer than 5 steps and the spring-dashpot integration loses its accuracy "
-                    f"and stability; use dt <= t_c / 5 (t_c / 50 is the default)")
-        if skin is not None and not (np.isfinite(skin) and skin > 0):
-            raise ValueError(f"skin must be a positive length, got {skin!r}")
-
     def _estimate_capacity(self, p: ParticleArrays) -> int:
         """Partners of the largest free sphere in a random packing (phi = 0.64)
         of the smallest free spheres within reach, plus a few wall/blade
@@ -186,6 +163,9 @@ class Engine:
         for f, v in zip((s.kn_per_mass, s.gamma_n, s.mu), tables):
             f.from_numpy(v.astype(real))
         self.rows.count.fill(0)
+        if s.sleep:
+            ksleep.wake_all(s)
+        self.blade_path = blade_path(s)
 
     # ---------------------------------------------------------------- stepping
     @property
@@ -215,6 +195,7 @@ class Engine:
                     f"neighbour rebuild (a pair separated by more than the skin in one list "
                     f"lifetime); the time step is too large for these speeds")
         kn.set_reference(s, self.rows)
+        self.stale_pairs = True
         self.stats.rebuilds += 1
 
     def _new_rows(self, capacity: int) -> NeighborRows:
@@ -255,7 +236,11 @@ class Engine:
         half_kin_skin_sq = (0.5 * self.kinematic_skin) ** 2
         dt = self.dt
         for _ in range(int(n)):
-            status = ki.step(s, self.rows, dt, (self.step_count + 1) * dt, g, half_skin_sq, half_kin_skin_sq)
+            t_next = (self.step_count + 1) * dt
+            sp = step_arguments(self.sleep, self.blade_path, t_next, dt, self.box.lz)
+            stale = int(self.stale_pairs)
+            self.stale_pairs = False
+            status = ki.step(s, self.rows, dt, t_next, g, half_skin_sq, half_kin_skin_sq, sp, stale)
             self.step_count += 1
             self.stats.steps += 1
             if status:
@@ -296,54 +281,16 @@ class Engine:
             pos = pos + s.image.to_numpy() * np.array([self.box.lx, self.box.ly, self.box.lz])
         anchor[blade] = pos[blade] - self.blade_velocity * self.time
         s.anchor.from_numpy(anchor)
+        self.blade_path = blade_path(s)
 
     # ---------------------------------------------------------------- checkpoints
     def state_dict(self) -> dict:
         """Everything the next step depends on, in internal order: restoring it
         continues the run bit for bit (same backend, precision and threads)."""
-        s, r = self.state, self.rows
-        out = {"step": np.int64(self.step_count), "dt": np.float64(self.dt),
-               "blade_velocity": self.blade_velocity.copy(), "rows.capacity": np.int64(r.capacity),
-               "skin": np.float64(self.skin), "kinematic_skin": np.float64(self.kinematic_skin)}
-        for src, _ in s.permuted:
-            out["state." + self._field_name(src)] = src.to_numpy()
-        names = ["count", "index", "reference"] + (["history"] if self.effects.friction else [])
-        for name in names:
-            out["rows." + name] = getattr(r, name).to_numpy()
-        return out
-
-    def _field_name(self, f):
-        for name, value in vars(self.state).items():
-            if value is f:
-                return name
-        raise KeyError(f)
+        return state_io.state_dict(self)
 
     def load_state_dict(self, d: dict):
-        s, r = self.state, self.rows
-        if int(d["rows.capacity"]) != r.capacity:
-            raise ValueError("state was saved with another neighbour capacity")
-        if abs(float(d["dt"]) - self.dt) > 1e-15 * self.dt:
-            raise ValueError(f"state was saved with dt = {float(d['dt'])}, engine has {self.dt}")
-        for src, _ in s.permuted:
-            key = "state." + self._field_name(src)
-            if key not in d and key == "state.image":  # a trajectory dump begins: count wraps from here
-                src.fill(0)
-                continue
-            if key not in d:
-                raise ValueError(f"state lacks {key} (saved with other effects?)")
-            src.from_numpy(as_field_dtype(src, d[key]))
-        for name in ["count", "index", "reference"] + (["history"] if self.effects.friction else []):
-            f = getattr(r, name)
-            f.from_numpy(as_field_dtype(f, d["rows." + name]))
-        r.needed[None] = 0
-        kn.build_reverse(s, r)
-        self.step_count = int(d["step"])
-        self.blade_velocity = np.asarray(d["blade_velocity"], dtype=np.float64)
-        saved_skins = (float(d.get("skin", np.nan)), float(d.get("kinematic_skin", np.nan)))
-        if saved_skins != (self.skin, self.kinematic_skin):
-            # rows listed for other skins are not valid for these: list afresh
-            # (the history carries over by tag)
-            self.rebuild()
+        state_io.load_state_dict(self, d)
 
     # ---------------------------------------------------------------- diagnostics
     def kinetic_energy(self) -> float:
@@ -354,6 +301,14 @@ class Engine:
 
     def contact_count(self) -> int:
         return int(kf.count_contacts(self.state, self.rows))
+
+    def awake_count(self) -> int:
+        """Free particles awake (all of them without the sleep effect)."""
+        return int(ksleep.awake_count(self.state)) if self.effects.sleep else self.n_free
+
+    def sleepers_touching_blade(self) -> int:
+        """Contacts between a sleeper and the blade (0 unless the wake zone failed)."""
+        return int(ksleep.sleepers_touching_blade(self.state, self.rows, K.BLADE)) if self.effects.sleep else 0
 
     # ---------------------------------------------------------------- host access
     def _order(self):
@@ -416,7 +371,7 @@ class Engine:
         names = []
         for obj in (self.state, self.rows):
             for a in ("angular_velocity", "torque", "inv_inertia", "pair_torque", "history", "old_history",
-                      "image"):
+                      "image", "asleep"):
                 if hasattr(obj, a):
                     names.append(a)
         return names

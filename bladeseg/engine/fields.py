@@ -3,7 +3,7 @@ neighbour rows, each with explicit sizes and capacities. Built after
 ``ti.init`` (see :mod:`bladeseg.runtime`); freed with ``destroy()``.
 
 Optional fields (angular velocities, torques, pair torques, tangential
-history, image flags) are allocated only when their effect is on.
+history, image flags, sleep state) are allocated only when their effect is on.
 """
 from __future__ import annotations
 
@@ -69,6 +69,15 @@ class ParticleState:
             # whole box lengths each particle has wrapped by in x and z (y stays 0)
             self.image = ti.field(ti.types.vector(3, ti.i32))
             per_particle.append(self.image)
+        self.sleep = effects.sleep
+        if self.sleep:
+            # kernels/sleep.py: asleep flag, calm steps in a row, the net force the calm
+            # began with, and "a pair with an awake partner changed this step"
+            self.asleep = ti.field(ti.i32)
+            self.calm_steps = ti.field(ti.i32)
+            self.rest_force = ti.field(vec)
+            self.touched = ti.field(ti.i32)
+            per_particle += [self.asleep, self.calm_steps, self.rest_force, self.touched]
         place_dense(fb, self.n, *per_particle)
         permuted = [self.position, self.velocity, self.radius, self.mass, self.inv_mass,
                     self.kind, self.tag, self.anchor, self.prescribed_velocity]
@@ -76,6 +85,8 @@ class ParticleState:
             permuted += [self.angular_velocity, self.inv_inertia]
         if self.images:
             permuted.append(self.image)
+        if self.sleep:
+            permuted += [self.asleep, self.calm_steps, self.rest_force]
         scratch = [like(f) for f in permuted]
         place_dense(fb, self.n, *scratch)
         self.permuted = list(zip(permuted, scratch))

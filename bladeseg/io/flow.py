@@ -47,10 +47,10 @@ from bladeseg.errors import RunError
 from bladeseg.io.atomic import atomic_savez, atomic_text, remove_temporaries
 
 __all__ = ["FLOW_DIR", "SCALARS", "VELOCITY_FIELD", "MEAN_SPEED", "DISPLACEMENT", "BUMP_NPZ", "BUMP_CSV",
-           "LAYER_NPZ", "LAYER_CSV", "MEAN_SPEED_COLUMNS", "DISPLACEMENT_COLUMNS", "BUMP_COLUMNS",
+           "LAYER_NPZ", "LAYER_CSV", "AWAKE", "AWAKE_COLUMNS", "MEAN_SPEED_COLUMNS", "DISPLACEMENT_COLUMNS", "BUMP_COLUMNS",
            "LAYER_COLUMNS", "trajectory_name", "trajectory_pass", "flow_dir", "write_npz", "write_csv",
            "read_csv_rows", "load_npz", "is_flow_file", "clear_flow", "read_velocity_field", "read_trajectories", "read_bump", "read_layer",
-           "read_mean_speed", "read_displacement"]
+           "read_mean_speed", "read_displacement", "read_awake"]
 
 FLOW_DIR = "flow"
 SCALARS = ("h_b", "v_b", "h", "L_z", "d_S", "d_mean")
@@ -62,12 +62,14 @@ MEAN_SPEED = "mean_speed.csv"
 DISPLACEMENT = "displacement.csv"
 BUMP_NPZ, BUMP_CSV = "bump.npz", "bump.csv"
 LAYER_NPZ, LAYER_CSV = "layer.npz", "layer.csv"
+AWAKE = "awake.csv"
 
 MEAN_SPEED_COLUMNS = ("pass", "mean_speed_over_vb", "z_rel_min", "z_rel_max", "samples")
 DISPLACEMENT_COLUMNS = ("pass", "species", "band", "band_lo", "band_hi", "n_tracers", "mean_dy_over_hb",
                         "std_dy_over_hb")
 BUMP_COLUMNS = ("pass", "bump_height", "bump_z_rel", "level")
 LAYER_COLUMNS = ("pass", "mean_thickness", "wavelength", "amplitude")
+AWAKE_COLUMNS = ("pass", "awake_fraction_mean", "awake_fraction_min", "awake_fraction_max", "samples")
 INT_COLUMNS = frozenset({"pass", "samples", "species", "band", "n_tracers"})
 
 _TRAJECTORY = re.compile(r"^trajectories_pass(\d{4,})\.npz$")
@@ -145,7 +147,7 @@ def read_csv_rows(path: Union[str, Path]) -> list:
 def is_flow_file(name: str) -> bool:
     """Whether ``name`` is one of the files the flow recorders write (their names only:
     files of other origin in ``flow/`` are never removed)."""
-    return name in (VELOCITY_FIELD, MEAN_SPEED, DISPLACEMENT, BUMP_NPZ, BUMP_CSV, LAYER_NPZ, LAYER_CSV) or \
+    return name in (VELOCITY_FIELD, MEAN_SPEED, DISPLACEMENT, BUMP_NPZ, BUMP_CSV, LAYER_NPZ, LAYER_CSV, AWAKE) or \
         trajectory_pass(name) is not None
 
 
@@ -200,6 +202,11 @@ def read_trajectories(run_dir) -> Optional[dict]:
 def read_mean_speed(run_dir) -> Optional[dict]:
     """``flow/mean_speed.csv`` as columns (numpy arrays), or None when absent."""
     return _columns(flow_dir(run_dir) / MEAN_SPEED, MEAN_SPEED_COLUMNS)
+
+
+def read_awake(run_dir) -> Optional[dict]:
+    """``flow/awake.csv`` (the sleep effect's awake fractions) as columns, or None when absent."""
+    return _columns(flow_dir(run_dir) / AWAKE, AWAKE_COLUMNS)
 
 
 def read_displacement(run_dir) -> Optional[dict]:

@@ -33,6 +33,7 @@ from bladeseg.io.metrics import MetricsFile, read_metrics
 from bladeseg.io.snapshot import FORMATS, WRITERS, SnapshotInfo, snapshot_pass, snapshot_path
 from bladeseg.sim.measure import profile_series
 from bladeseg.sim.recorders import MeanSpeedRecorder, SampleCache, VelocityFieldRecorder
+from bladeseg.sim.recorders_awake import AwakeRecorder
 from bladeseg.sim.recorders_tracers import DisplacementRecorder, TrajectoryRecorder
 from bladeseg.sim.recorders_series import BumpRecorder, LayerRecorder
 from bladeseg.sim.rundir import is_snapshot_file
@@ -226,7 +227,8 @@ class CheckpointWriter(Writer):
 
 def flow_recorders(scene) -> list:
     """The flow recorders the scene's ``[record]`` table switches on
-    (:mod:`bladeseg.sim.recorders`); none without a blade."""
+    (:mod:`bladeseg.sim.recorders`), and the awake fractions with
+    ``effects.sleep``; none without a blade."""
     rec = scene.record
     if not scene.has_blade:
         return []
@@ -244,6 +246,8 @@ def flow_recorders(scene) -> list:
         out.append(VelocityFieldRecorder(scene, rec.velocity_field_passes, cache=cache))
     if rec.trajectory_passes:
         out.append(TrajectoryRecorder(scene, rec.trajectory_passes, cache=cache))
+    if scene.effects.sleep:
+        out.append(AwakeRecorder(scene))
     return out
 
 

@@ -220,13 +220,23 @@ def settled_engine(scene: S.Scene, use_cache: bool = True, progress=None, log=pr
             if log:
                 log(f"settled bed from cache ({path.name[:12]}..., t = {report.time:.3f} s)")
             engine.set_blade_velocity((0.0, 0.0, scene.blade.speed))
-            return engine, report
+            return with_sleep(scene, engine, particles), report
     engine = make_engine(scene, particles)
     report = settle(scene, engine, progress=progress)
     if use_cache:
         write_cached_bed(path, scene, engine, report, log)
     engine.set_blade_velocity((0.0, 0.0, scene.blade.speed))
-    return engine, report
+    return with_sleep(scene, engine, particles), report
+
+
+def with_sleep(scene: S.Scene, engine: Engine, particles: ParticleArrays) -> Engine:
+    """The settled engine, or with ``effects.sleep`` an engine that sleeps,
+    continuing exactly from its state (beds settle awake)."""
+    if not scene.effects.sleep:
+        return engine
+    state = engine.state_dict()
+    engine.close()
+    return make_engine(scene, particles, state=state, blade_moving=True)
 
 
 def _cached_engine(path: Path, scene: S.Scene, particles: ParticleArrays, log):

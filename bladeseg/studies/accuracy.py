@@ -27,6 +27,8 @@ Knobs (:data:`~bladeseg.studies.knobs.KNOBS`; the first value of each list is th
 ``normal_clamp``    ``contact.normal_clamp`` False (the study's model), True
 ``kinematic_mass``  ``contact.kinematic_mass`` "infinite" (the spec's default),
                     "sphere"
+``sleep``           ``effects.sleep`` off, then on (``[sleep]`` defaults);
+                    ``on+speed3e-3+force_change0.2`` sets thresholds too
 
 The reference sets *only the studied knobs* to their first values; every other
 setting stays as in the base scene, so ``--knobs`` changes the reference. The
@@ -113,7 +115,7 @@ from bladeseg import config as S
 from bladeseg.studies.comparison import (ANALYTIC, COST, CSV_COLUMNS, STATISTICS, WITHIN_NOISE_FACTOR,
                                          compare_to_reference)
 from bladeseg.studies.knobs import (KNOBS, QUICK_BASE, QUICK_BASE_OVERRIDES, QUICK_KNOBS, Knob, choose_values,
-                                    plan_runs, scene_for)
+                                    plan_runs, reference_settings, scene_for)
 from bladeseg.studies.plot import plot_accuracy
 from bladeseg.studies.report import StudyResult, markdown_table, write_outputs
 from bladeseg.studies.variant import impact_accuracy, measure_run, run_variant
@@ -151,7 +153,7 @@ def accuracy_study(base=None, knobs: Optional[Sequence[str]] = None, *, quick: b
     if passes < 1:
         raise ValueError("passes must be >= 1")
     rt = runtime.current() or runtime.init(arch=base_scene.numerics.arch, precision="f64", threads=threads)
-    ref_settings = {KNOBS[k].key: v[0] for k, v in chosen.items()}
+    ref_settings = reference_settings(chosen)
     if "numerics.precision" not in ref_settings:
         ref_settings["numerics.precision"] = rt.precision
     out = Path(out)

@@ -4,12 +4,13 @@ of each run (reference seeds first, then one variant per non-reference value).
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 from bladeseg import config as S
 
-__all__ = ["Knob", "KNOBS", "QUICK_KNOBS", "QUICK_BASE", "QUICK_BASE_OVERRIDES", "label_value", "parse_value",
+__all__ = ["Knob", "KNOBS", "sleep_settings", "reference_settings", "QUICK_KNOBS", "QUICK_BASE", "QUICK_BASE_OVERRIDES", "label_value", "parse_value",
            "choose_values", "plan_runs", "scene_for"]
 
 
@@ -22,6 +23,35 @@ class Knob:
     values: tuple
     quick_values: tuple
     doc: str
+    expand: Optional[Callable] = None
+    """value -> scene settings, for a knob that sets several keys (default ``{key: value}``)."""
+
+    def settings(self, value) -> dict:
+        return self.expand(value) if self.expand else {self.key: value}
+
+
+SLEEP_KEYS = ("speed", "calm_time", "force_change", "wake_ahead", "wake_behind")
+_SLEEP_TERM = re.compile(r"^(" + "|".join(SLEEP_KEYS) + r")([0-9][0-9.]*(?:e-?[0-9]+)?)$")
+
+
+def sleep_settings(value) -> dict:
+    """``off``, ``on`` or ``on+KEYVALUE+...`` (``on+speed3e-3+force_change0.2``:
+    the ``[sleep]`` keys in the scene's units; names that fit in folder names) as
+    scene settings."""
+    text = str(value).strip().lower()
+    if text in ("off", "false"):
+        return {"effects.sleep": False}
+    head, *terms = text.split("+")
+    if head not in ("on", "true"):
+        raise ValueError(f"sleep value {value!r}: off, on, or on+KEYVALUE+... (for example on+speed3e-3)")
+    out = {"effects.sleep": True}
+    for term in terms:
+        m = _SLEEP_TERM.match(term)
+        if not m:
+            raise ValueError(f"sleep value {value!r}: {term!r} is not one of {', '.join(SLEEP_KEYS)} followed by a "
+                             f"number (for example speed3e-3)")
+        out[f"sleep.{m.group(1)}"] = float(m.group(2))
+    return out
 
 
 KNOBS: dict[str, Knob] = {k.name: k for k in (
@@ -37,6 +67,9 @@ KNOBS: dict[str, Knob] = {k.name: k for k in (
          "clamp the normal force at zero"),
     Knob("kinematic_mass", "contact.kinematic_mass", ("infinite", "sphere"), ("infinite", "sphere"),
          "m_eff of wall/blade spheres"),
+    Knob("sleep", "effects.sleep", ("off", "on"), ("off", "on"),
+         "particles at rest sleep (off; on with the [sleep] defaults; on+speed3e-3+force_change0.2...: "
+         "other thresholds)", sleep_settings),
 )}
 QUICK_KNOBS = ("tc_over_dt", "contact_time", "normal_clamp", "kinematic_mass", "precision")
 QUICK_BASE = "tiny"
@@ -88,6 +121,14 @@ def choose_values(knobs: Optional[Sequence[str]], values: Optional[dict], quick:
     return chosen
 
 
+def reference_settings(chosen: dict) -> dict:
+    """The scene settings of the reference: every studied knob at its first value."""
+    out = {}
+    for k, v in chosen.items():
+        out.update(KNOBS[k].settings(v[0]))
+    return out
+
+
 def plan_runs(chosen: dict, ref_settings: dict, base_seed: int, seeds: int) -> list:
     """The runs of the study, as dicts (label, role, knob, value, seed,
     settings): ``seeds`` reference seeds, then each knob's other values with
@@ -99,7 +140,7 @@ def plan_runs(chosen: dict, ref_settings: dict, base_seed: int, seeds: int) -> l
     for k, vals in chosen.items():
         for v in vals[1:]:
             s = dict(ref_settings)
-            s[KNOBS[k].key] = v
+            s.update(KNOBS[k].settings(v))
             plan.append(dict(label=f"{k}-{label_value(v)}", role="variant", knob=k, value=label_value(v),
                              seed=base_seed, settings=s))
     return plan

@@ -44,6 +44,8 @@ OUT_OF_RANGE = {
     "record.trajectory_passes": [2, -1], "record.trajectory_bands": [[0.5, 0.4]],
     "record.trajectory_window": [1.0, 0.5], "record.trajectory_interval": 0.0, "record.sample_interval": -0.01,
     "record.layer_passes": [-1],
+    "sleep.speed": 0.0, "sleep.calm_time": -1.0, "sleep.force_change": 0.0, "sleep.wake_ahead": -0.1,
+    "sleep.wake_behind": -1.0,
 }
 
 

@@ -1,0 +1,94 @@
+"""An engine's state as plain arrays, and back (checkpoints, the bed cache,
+resume): :func:`state_dict` holds everything the next step depends on, in
+internal order, so :func:`load_state_dict` continues a run bit for bit (same
+backend, precision and threads).
+
+Optional parts follow the effects: tangential history with friction, image
+flags with a trajectory, and with sleeping the sleep state and the pair
+buffers (a pair of sleepers keeps the force it had when it was last
+evaluated). A state saved without them loads into an engine that has them:
+image flags count from zero, everyone is awake, and the pair buffers are
+recomputed at the next step.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from bladeseg.engine.fields import as_field_dtype
+from bladeseg.sleep import blade_path
+from bladeseg.kernels import neighbor as kn
+from bladeseg.kernels import sleep as ksleep
+
+__all__ = ["state_dict", "load_state_dict", "field_name"]
+
+SLEEP_STATE = ("state.asleep", "state.calm_steps", "state.rest_force")
+
+
+def field_name(state, f) -> str:
+    """The attribute name under which ``state`` holds field ``f``."""
+    for name, value in vars(state).items():
+        if value is f:
+            return name
+    raise KeyError(f)
+
+
+def _row_names(engine) -> list:
+    names = ["count", "index", "reference"] + (["history"] if engine.effects.friction else [])
+    if engine.effects.sleep:
+        names += ["pair_force"] + (["pair_torque"] if engine.effects.rotation else [])
+    return names
+
+
+def state_dict(engine) -> dict:
+    s, r = engine.state, engine.rows
+    out = {"step": np.int64(engine.step_count), "dt": np.float64(engine.dt),
+           "blade_velocity": engine.blade_velocity.copy(), "rows.capacity": np.int64(r.capacity),
+           "skin": np.float64(engine.skin), "kinematic_skin": np.float64(engine.kinematic_skin)}
+    for src, _ in s.permuted:
+        out["state." + field_name(s, src)] = src.to_numpy()
+    for name in _row_names(engine):
+        out["rows." + name] = getattr(r, name).to_numpy()
+    return out
+
+
+def load_state_dict(engine, d: dict):
+    s, r = engine.state, engine.rows
+    if int(d["rows.capacity"]) != r.capacity:
+        raise ValueError("state was saved with another neighbour capacity")
+    if abs(float(d["dt"]) - engine.dt) > 1e-15 * engine.dt:
+        raise ValueError(f"state was saved with dt = {float(d['dt'])}, engine has {engine.dt}")
+    sleep_saved = all(k in d for k in SLEEP_STATE)
+    for src, _ in s.permuted:
+        key = "state." + field_name(s, src)
+        if key not in d and key == "state.image":  # a trajectory dump begins: count wraps from here
+            src.fill(0)
+            continue
+        if key in SLEEP_STATE and not sleep_saved:
+            continue  # sleeping begins: set below, once the kinds are in place
+        if key not in d:
+            raise ValueError(f"state lacks {key} (saved with other effects?)")
+        src.from_numpy(as_field_dtype(src, d[key]))
+    engine.stale_pairs = True
+    for name in _row_names(engine):
+        f = getattr(r, name)
+        key = "rows." + name
+        if name.startswith("pair_"):
+            if key in d and sleep_saved:
+                f.from_numpy(as_field_dtype(f, d[key]))
+                engine.stale_pairs = False
+            continue
+        f.from_numpy(as_field_dtype(f, d[key]))
+    if s.sleep:
+        s.touched.fill(0)
+        if not sleep_saved:
+            ksleep.wake_all(s)
+    r.needed[None] = 0
+    kn.build_reverse(s, r)
+    engine.step_count = int(d["step"])
+    engine.blade_velocity = np.asarray(d["blade_velocity"], dtype=np.float64)
+    engine.blade_path = blade_path(s)
+    saved_skins = (float(d.get("skin", np.nan)), float(d.get("kinematic_skin", np.nan)))
+    if saved_skins != (engine.skin, engine.kinematic_skin):
+        # rows listed for other skins are not valid for these: list afresh
+        # (the history carries over by tag)
+        engine.rebuild()

@@ -1,0 +1,52 @@
+"""The sleep effect's recorder: how much of the bed is awake
+(``flow/awake.csv``, one row per pass), on whenever ``effects.sleep`` is.
+
+Sampled at the pass start and every ``record.sample_interval`` before its
+end (a time average, like the mean speed: the end state opens the next
+pass). Each sample is one count on the device (no copy of the particles).
+"""
+from __future__ import annotations
+
+from bladeseg.io import flow as F
+from bladeseg.sim.recorders import CsvRows, PassSampling, interval_steps
+from bladeseg.sim.writer import Writer
+
+__all__ = ["AwakeRecorder"]
+
+
+class AwakeRecorder(Writer):
+    """Per pass: mean, smallest and largest fraction of the free particles awake."""
+    name = "awake"
+
+    def __init__(self, scene, sample_interval=None):
+        interval = scene.record.sample_interval if sample_interval is None else sample_interval
+        super().__init__(PassSampling(None, interval_steps(interval, scene.dt)))
+        self.table = CsvRows(F.AWAKE, F.AWAKE_COLUMNS)
+        self.current = None
+        self.samples = []
+
+    def attach(self, run):
+        self.trigger.configure(run.blade_start_step, run.steps_per_pass)
+
+    def write(self, run, moment, record):
+        fraction = run.engine.awake_count() / max(1, run.engine.n_free)
+        if moment.kind == "pass":
+            n = moment.pass_number
+            if self.current == n and self.samples:
+                self.table.add(run.out_dir, [{
+                    "pass": n, "awake_fraction_mean": sum(self.samples) / len(self.samples),
+                    "awake_fraction_min": min(self.samples), "awake_fraction_max": max(self.samples),
+                    "samples": len(self.samples)}])
+            self.current, self.samples = n + 1, [fraction]
+        elif self.current is not None:
+            self.samples.append(fraction)
+
+    def state(self):
+        return {"current": self.current, "samples": list(self.samples)}
+
+    def load_state(self, state):
+        if "samples" in state:
+            self.current, self.samples = state["current"], list(state["samples"])
+
+    def rollback(self, run_dir, checkpoint):
+        return self.table.rollback(run_dir, checkpoint.passes_done)
