@@ -67,6 +67,9 @@ def sleep_cost(scene: S.Scene, passes: int = 1, chunks_per_pass: int = 20, log=p
                 wall[name] += chunk[name]
             ratios.append(chunk["off"] / chunk["on"] if chunk["on"] > 0 else math.nan)
             awake.append(engines["on"].awake_count() / engines["on"].n_free)
+            if log:
+                log(f"  pass {n} chunk {c + 1}/{chunks_per_pass}: {chunk['off']:.2f} s awake, {chunk['on']:.2f} s "
+                    f"sleeping (x{ratios[-1]:.2f}), awake fraction {awake[-1]:.3f}")
         rec = {k: measure_record(scene, e, n, start, wall[k], steps_per_pass).row for k, e in engines.items()}
         row = {"pass": n, "wall_off": wall["off"], "wall_on": wall["on"],
                "speedup_median": statistics.median(ratios), "speedup_min": min(ratios),
