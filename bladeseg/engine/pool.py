@@ -47,6 +47,18 @@ def _bound_from_environment() -> int:
     return int(mb * 2 ** 20)
 
 
+GROUP_SIZE = 24
+"""Fields zeroed per kernel: the loop over them is unrolled, and Taichi warns past 32."""
+
+
+@ti.data_oriented
+class FieldGroup:
+    """Some of a set's fields, zeroed by one kernel (:func:`bladeseg.kernels.zero.zero_fields`)."""
+
+    def __init__(self, fields):
+        self.pool_fields = list(fields)
+
+
 MAX_PARKED_BYTES = None
 """Memory parked fields may hold (a study bed's state is ~10 MB, its rows ~100 MB);
 read from ``BLADESEG_FIELD_POOL_MB`` (default 256) when the first set is parked."""
@@ -92,12 +104,14 @@ def take(key: Hashable, make: Callable[[], object]):
         if not sets:
             del _parked[key]
         _bytes["parked"] -= obj._pool_bytes
-        zero_fields(obj)  # what a fresh allocation holds
+        for group in obj.pool_groups:
+            zero_fields(group)  # what a fresh allocation holds
         obj.write_constants()
         return obj
     obj = make()
     obj._pool_key = key
-    obj.pool_fields = _fields(obj)
+    fields = _fields(obj)
+    obj.pool_groups = [FieldGroup(fields[i:i + GROUP_SIZE]) for i in range(0, len(fields), GROUP_SIZE)]
     obj._pool_bytes = field_bytes(obj)
     return obj
 

@@ -22,7 +22,7 @@ STATISTICS: tuple[tuple[str, str], ...] = (
 ANALYTIC = ("impact_restitution_error", "impact_duration_error",
             "wall_impact_restitution_error", "wall_impact_duration_error")
 COST = ("wall_per_pass", "wall_per_simulated_second", "particle_steps_per_second", "n_particles",
-        "steps_per_pass", "passes", "settle_wall_seconds", "settle_cached")
+        "steps_per_pass", "passes", "settle_wall_seconds", "settle_cached", "awake_fraction")
 CSV_COLUMNS: tuple[str, ...] = (
     ("label", "role", "knob", "value", "seed") + COST + ("y0",)
     + tuple(n for n, _ in STATISTICS)

@@ -44,6 +44,9 @@ def markdown_table(result: StudyResult) -> str:
     head = ["run", "s/pass", "s/sim-s", "Mpart-steps/s", "rise/pass", "err", "Y_CM last", "err",
             "c_L(y) RMS", "phi", "err", "depth mm", "err mm", "max ov/d_S", "err", "e err", "t_c err",
             "wall e err", "wall t_c err"]
+    sleeping = any(r.get("awake_fraction", 1.0) < 1.0 for r in result.rows)
+    if sleeping:
+        head.append("awake")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
 
     def err(r, name, scale=1.0):
@@ -61,11 +64,13 @@ def markdown_table(result: StudyResult) -> str:
                  _fmt(r["max_overlap_over_d_small"], 3), err(r, "max_overlap_over_d_small"),
                  _fmt(r["impact_restitution_error"], 2), _fmt(r["impact_duration_error"], 2),
                  _fmt(r["wall_impact_restitution_error"], 2), _fmt(r["wall_impact_duration_error"], 2)]
+        if sleeping:
+            cells.append(_fmt(r.get("awake_fraction", 1.0), 3))
         lines.append("| " + " | ".join(cells) + " |")
     floor = ["noise floor", "", "", "", "", _fmt(ref["ycm_rise_per_pass"]["floor"], 2), "",
              _fmt(ref["ycm_last"]["floor"], 2), _fmt(ref["profile_rms"]["floor"], 2), "",
              _fmt(ref["packing_fraction"]["floor"], 2), "", _fmt(ref["settled_depth"]["floor"] * 1e3, 2), "",
-             _fmt(ref["max_overlap_over_d_small"]["floor"], 2), "", "", "", ""]
+             _fmt(ref["max_overlap_over_d_small"]["floor"], 2), "", "", "", ""] + ([""] if sleeping else [])
     lines.append("| " + " | ".join(floor) + " |")
     s = result.settings
     knobs = "; ".join(f"{k} = {', '.join(label_value(x) for x in v)}" for k, v in s["knobs"].items())
@@ -74,7 +79,8 @@ def markdown_table(result: StudyResult) -> str:
               f"err = |value - reference mean|; ~ = within {WITHIN_NOISE_FACTOR:g}x the noise floor "
               f"(reference seed spread x sqrt(1 + 1/seeds)). e err, t_c err: analytic relative errors "
               f"of restitution and contact duration (bed-bed; wall: bed onto a wall sphere). "
-              f"Wall time per pass excludes settling and, with 2+ passes, the first pass."]
+              f"Wall time per pass excludes settling and, with 2+ passes, the first pass."
+              + (" awake: mean fraction of the bed awake (the sleep effect)." if sleeping else "")]
     return "\n".join(lines)
 
 

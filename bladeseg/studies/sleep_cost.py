@@ -6,7 +6,9 @@ alternating chunks (the order swapped every chunk), so the machine's load
 falls on both alike. Reported per pass: wall time of each, their ratio
 (the median of the per-chunk ratios, with its range), the awake fraction of
 the sleeping one (mean, smallest), and each one's ``Y_CM`` at the pass end
-(outside the blade window), largest overlap and sleepers touching the blade.
+(outside the blade window), largest overlap and sleepers touching the blade,
+and the median speed of the far field (outside the wake zone) without
+sleeping, which is what the calm threshold is up against.
 
 The two trajectories diverge (DEM is chaotic), so a ``Y_CM`` difference in
 one pass is not an error by itself: compare it with the seed-to-seed noise
@@ -21,7 +23,10 @@ import time
 from pathlib import Path
 from typing import Optional
 
+import numpy as np
+
 from bladeseg import config as S
+from bladeseg import kinds as K
 from bladeseg.sim.measure import measure_record
 from bladeseg.sim.settle import make_engine, settled_engine
 
@@ -29,7 +34,19 @@ __all__ = ["sleep_cost", "COLUMNS", "markdown"]
 
 COLUMNS = ("pass", "wall_off", "wall_on", "speedup_median", "speedup_min", "speedup_max", "awake_mean",
            "awake_min", "ycm_off", "ycm_on", "max_overlap_off_over_dS", "max_overlap_on_over_dS",
-           "sleepers_touching_blade")
+           "sleepers_touching_blade", "far_field_median_speed", "sleep_speed")
+
+
+def far_field_speed(engine, scene) -> float:
+    """Median speed [m/s] of the free particles outside the wake zone of ``scene``'s
+    ``[sleep]`` table: what the calm threshold is up against."""
+    p = engine.particles()
+    free = p.kind < K.FIRST_KINEMATIC
+    z_blade = engine.blade_path.z(engine.time, scene.L_z) if engine.blade_path else 0.0
+    dz = (p.position[free, 2] - z_blade + 0.5 * scene.L_z) % scene.L_z - 0.5 * scene.L_z
+    outside = (dz < -scene.sleep.wake_behind * scene.h) | (dz > scene.sleep.wake_ahead * scene.h)
+    speed = np.linalg.norm(p.velocity[free][outside], axis=1)
+    return float(np.median(speed)) if speed.size else math.nan
 
 
 def sleep_cost(scene: S.Scene, passes: int = 1, chunks_per_pass: int = 20, log=print) -> dict:
@@ -52,7 +69,7 @@ def sleep_cost(scene: S.Scene, passes: int = 1, chunks_per_pass: int = 20, log=p
     t_start = time.perf_counter()
     for n in range(1, passes + 1):
         wall = {"off": 0.0, "on": 0.0}
-        ratios, awake = [], []
+        ratios, awake, far = [], [], []
         end = start + n * steps_per_pass
         for c in range(chunks_per_pass):
             target = start + (n - 1) * steps_per_pass + (c + 1) * steps_per_pass // chunks_per_pass
@@ -67,9 +84,11 @@ def sleep_cost(scene: S.Scene, passes: int = 1, chunks_per_pass: int = 20, log=p
                 wall[name] += chunk[name]
             ratios.append(chunk["off"] / chunk["on"] if chunk["on"] > 0 else math.nan)
             awake.append(engines["on"].awake_count() / engines["on"].n_free)
+            far.append(far_field_speed(engines["off"], on_scene))
             if log:
                 log(f"  pass {n} chunk {c + 1}/{chunks_per_pass}: {chunk['off']:.2f} s awake, {chunk['on']:.2f} s "
-                    f"sleeping (x{ratios[-1]:.2f}), awake fraction {awake[-1]:.3f}")
+                    f"sleeping (x{ratios[-1]:.2f}), awake fraction {awake[-1]:.3f}; without sleeping, the far "
+                    f"field's median speed {far[-1]:.3g} m/s")
         rec = {k: measure_record(scene, e, n, start, wall[k], steps_per_pass).row for k, e in engines.items()}
         row = {"pass": n, "wall_off": wall["off"], "wall_on": wall["on"],
                "speedup_median": statistics.median(ratios), "speedup_min": min(ratios),
@@ -77,7 +96,8 @@ def sleep_cost(scene: S.Scene, passes: int = 1, chunks_per_pass: int = 20, log=p
                "ycm_off": rec["off"]["segregation_index"], "ycm_on": rec["on"]["segregation_index"],
                "max_overlap_off_over_dS": rec["off"]["max_overlap_over_d_small"],
                "max_overlap_on_over_dS": rec["on"]["max_overlap_over_d_small"],
-               "sleepers_touching_blade": engines["on"].sleepers_touching_blade()}
+               "sleepers_touching_blade": engines["on"].sleepers_touching_blade(),
+               "far_field_median_speed": statistics.median(far), "sleep_speed": engines["on"].sleep.speed}
         rows.append(row)
         ratios_all += ratios
         if log:
@@ -103,13 +123,15 @@ def markdown(result: dict) -> str:
     lines = [f"Scene `{s['scene']}` ({s['particles']} spheres, {s['free']} free), sleep: {sl}; "
              f"{s['passes']} passes in {s['chunks_per_pass']} alternating chunks each.", "",
              "| pass | wall awake [s] | wall sleeping [s] | speed-up (median, range) | awake fraction (mean, min) "
-             "| Y_CM awake | Y_CM sleeping | max overlap / d_S (awake, sleeping) | sleepers on the blade |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| Y_CM awake | Y_CM sleeping | max overlap / d_S (awake, sleeping) | sleepers on the blade "
+             "| far-field median speed awake [m/s] (sleep.speed) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in result["rows"]:
         lines.append(f"| {r['pass']} | {r['wall_off']:.1f} | {r['wall_on']:.1f} | {r['speedup_median']:.2f} "
                      f"({r['speedup_min']:.2f}-{r['speedup_max']:.2f}) | {r['awake_mean']:.3f}, {r['awake_min']:.3f} "
                      f"| {r['ycm_off']:.4f} | {r['ycm_on']:.4f} | {r['max_overlap_off_over_dS']:.3f}, "
-                     f"{r['max_overlap_on_over_dS']:.3f} | {r['sleepers_touching_blade']} |")
+                     f"{r['max_overlap_on_over_dS']:.3f} | {r['sleepers_touching_blade']} "
+                     f"| {r['far_field_median_speed']:.3g} ({r['sleep_speed']:.3g}) |")
     lines.append("")
     lines.append(f"All chunks: speed-up {s['speedup_median']:.2f} (median; range {s['speedup_min']:.2f}-"
                  f"{s['speedup_max']:.2f}); {s['wall_seconds']:.0f} s in all.")

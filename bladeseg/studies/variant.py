@@ -98,8 +98,18 @@ def measure_run(run_dir, scene: Optional[S.Scene] = None) -> dict:
         "packing_fraction": float(settle.get("packing_fraction", math.nan)),
         "settled_depth": float(settle.get("measured_depth", math.nan)),
         "max_overlap_over_d_small": float(np.nanmax(overlaps)),
+        "awake_fraction": _awake_fraction(run_dir),
         "profile": [float(v) for v in prof["c_large"][-1]],
     }
+
+
+def _awake_fraction(run_dir) -> float:
+    """Mean over the passes of the time-averaged awake fraction (1 without the sleep effect)."""
+    from bladeseg.io.flow import read_awake
+    awake = read_awake(run_dir)
+    if awake is None or len(awake["pass"]) == 0:
+        return 1.0
+    return float(np.mean(awake["awake_fraction_mean"]))
 
 
 def run_here(scene: S.Scene, out: Path) -> dict:

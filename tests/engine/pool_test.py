@@ -85,7 +85,7 @@ def test_a_parked_set_comes_back_holding_only_zeros_and_its_constants():
     for obj in (state, grid, rows):
         back = pool.take(obj._pool_key, lambda: None)
         assert back is obj
-        for f in back.pool_fields:
+        for f in [f for group in back.pool_groups for f in group.pool_fields]:
             if f is getattr(back, "box", None) or f is getattr(back, "inv_box", None) \
                     or f is getattr(back, "inv_cell_size", None):
                 continue
@@ -101,7 +101,7 @@ def signature(obj) -> tuple:
     from taichi.lang.field import Field
     out = []
     for name, v in sorted(vars(obj).items()):
-        if name.startswith("_pool") or name in ("pool_fields", "_tree", "permuted") or isinstance(v, Field):
+        if name.startswith("_pool") or name in ("pool_groups", "_tree", "permuted") or isinstance(v, Field):
             continue
         out.append((name, repr(v)))
     return tuple(out)
