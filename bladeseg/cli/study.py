@@ -93,6 +93,8 @@ def register_sleep(which):
     s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scene key (repeatable)")
     s.add_argument("--passes", type=int, default=1, help="passes of each (default 1)")
     s.add_argument("--chunks", type=int, default=20, help="alternating chunks per pass (default 20)")
+    s.add_argument("--max-chunks", type=int, default=None,
+                   help="stop after this many chunks in all (part of a pass; for the study's costly scenes)")
     s.add_argument("--out", default=None, help="also write sleep.json and sleep.md here")
     s.add_argument("--json", action="store_true", help="print JSON instead of the Markdown table")
     s.add_argument("--threads", type=int, default=None, help="CPU threads (default: Taichi's)")
@@ -106,15 +108,15 @@ def run_sleep(args) -> int:
     from bladeseg import runtime
     from bladeseg.errors import ConfigError
     from bladeseg.studies import sleep_cost as SC
-    if args.passes < 1 or args.chunks < 1:
-        raise UsageError("--passes and --chunks must be >= 1")
+    if args.passes < 1 or args.chunks < 1 or (args.max_chunks is not None and args.max_chunks < 1):
+        raise UsageError("--passes, --chunks and --max-chunks must be >= 1")
     try:
         scene = S.preset(args.preset).with_overrides(list(args.set))
     except (ConfigError, KeyError, ValueError) as err:
         raise UsageError(str(err)) from None
     if runtime.current() is None:
         runtime.init(arch="cpu", precision=scene.numerics.precision, threads=args.threads)
-    result = SC.sleep_cost(scene, args.passes, args.chunks,
+    result = SC.sleep_cost(scene, args.passes, args.chunks, max_chunks=args.max_chunks,
                            log=lambda m: print(m, file=sys.stderr, flush=True))
     print(json.dumps(result, indent=1) if args.json else SC.markdown(result))
     for path in SC.write(result, args.out):

@@ -32,7 +32,7 @@ from bladeseg.sim.settle import make_engine, settled_engine
 
 __all__ = ["sleep_cost", "COLUMNS", "markdown"]
 
-COLUMNS = ("pass", "wall_off", "wall_on", "speedup_median", "speedup_min", "speedup_max", "awake_mean",
+COLUMNS = ("pass", "chunks", "wall_off", "wall_on", "speedup_median", "speedup_min", "speedup_max", "awake_mean",
            "awake_min", "ycm_off", "ycm_on", "max_overlap_off_over_dS", "max_overlap_on_over_dS",
            "sleepers_touching_blade", "far_field_median_speed", "sleep_speed")
 
@@ -49,11 +49,14 @@ def far_field_speed(engine, scene) -> float:
     return float(np.median(speed)) if speed.size else math.nan
 
 
-def sleep_cost(scene: S.Scene, passes: int = 1, chunks_per_pass: int = 20, log=print) -> dict:
+def sleep_cost(scene: S.Scene, passes: int = 1, chunks_per_pass: int = 20, log=print,
+               max_chunks: Optional[int] = None) -> dict:
     """Run ``passes`` passes of ``scene`` with and without sleeping (the scene's
-    ``[sleep]`` table), alternating chunks; returns ``{"rows": [...], "summary": {...}}``."""
-    if passes < 1 or chunks_per_pass < 1:
-        raise ValueError("passes and chunks_per_pass must be >= 1")
+    ``[sleep]`` table), alternating chunks; returns ``{"rows": [...], "summary": {...}}``.
+    ``max_chunks``: stop after this many chunks in all (the last row then
+    covers part of a pass: its ``chunks`` says how much)."""
+    if passes < 1 or chunks_per_pass < 1 or (max_chunks is not None and max_chunks < 1):
+        raise ValueError("passes, chunks_per_pass and max_chunks must be >= 1")
     off_scene = scene.with_overrides({"effects.sleep": False})
     on_scene = scene.with_overrides({"effects.sleep": True})
     settled, _ = settled_engine(off_scene, log=log)
@@ -72,6 +75,8 @@ def sleep_cost(scene: S.Scene, passes: int = 1, chunks_per_pass: int = 20, log=p
         ratios, awake, far = [], [], []
         end = start + n * steps_per_pass
         for c in range(chunks_per_pass):
+            if max_chunks is not None and len(ratios_all) + len(ratios) >= max_chunks:
+                break
             target = start + (n - 1) * steps_per_pass + (c + 1) * steps_per_pass // chunks_per_pass
             if c == chunks_per_pass - 1:
                 target = end
@@ -90,7 +95,7 @@ def sleep_cost(scene: S.Scene, passes: int = 1, chunks_per_pass: int = 20, log=p
                     f"sleeping (x{ratios[-1]:.2f}), awake fraction {awake[-1]:.3f}; without sleeping, the far "
                     f"field's median speed {far[-1]:.3g} m/s")
         rec = {k: measure_record(scene, e, n, start, wall[k], steps_per_pass).row for k, e in engines.items()}
-        row = {"pass": n, "wall_off": wall["off"], "wall_on": wall["on"],
+        row = {"pass": n, "chunks": len(ratios), "wall_off": wall["off"], "wall_on": wall["on"],
                "speedup_median": statistics.median(ratios), "speedup_min": min(ratios),
                "speedup_max": max(ratios), "awake_mean": sum(awake) / len(awake), "awake_min": min(awake),
                "ycm_off": rec["off"]["segregation_index"], "ycm_on": rec["on"]["segregation_index"],
@@ -100,13 +105,15 @@ def sleep_cost(scene: S.Scene, passes: int = 1, chunks_per_pass: int = 20, log=p
                "far_field_median_speed": statistics.median(far), "sleep_speed": engines["on"].sleep.speed}
         rows.append(row)
         ratios_all += ratios
+        if len(ratios) < chunks_per_pass:
+            break
         if log:
             log(f"pass {n}: {row['wall_off']:.1f} s awake, {row['wall_on']:.1f} s sleeping "
                 f"(x{row['speedup_median']:.2f}, chunks {row['speedup_min']:.2f}-{row['speedup_max']:.2f}); "
                 f"awake {row['awake_mean']:.3f} (min {row['awake_min']:.3f}); Y_CM {row['ycm_off']:.4f} / "
                 f"{row['ycm_on']:.4f}")
     sleep = on_scene.sleep
-    summary = {"scene": scene.name, "passes": passes, "chunks_per_pass": chunks_per_pass,
+    summary = {"scene": scene.name, "passes": passes, "chunks_per_pass": chunks_per_pass, "max_chunks": max_chunks,
                "particles": engines["on"].n, "free": engines["on"].n_free, "steps_per_pass": steps_per_pass,
                "sleep": {k: getattr(sleep, k) for k in ("speed", "calm_time", "force_change", "wake_ahead",
                                                         "wake_behind")},
@@ -121,13 +128,14 @@ def markdown(result: dict) -> str:
     s = result["summary"]
     sl = ", ".join(f"{k} {v:g}" for k, v in s["sleep"].items())
     lines = [f"Scene `{s['scene']}` ({s['particles']} spheres, {s['free']} free), sleep: {sl}; "
-             f"{s['passes']} passes in {s['chunks_per_pass']} alternating chunks each.", "",
-             "| pass | wall awake [s] | wall sleeping [s] | speed-up (median, range) | awake fraction (mean, min) "
+             f"{s['passes']} passes in {s['chunks_per_pass']} alternating chunks each"
+             + (f", stopped after {s['max_chunks']} chunks" if s.get("max_chunks") else "") + ".", "",
+             "| pass (chunks) | wall awake [s] | wall sleeping [s] | speed-up (median, range) | awake fraction (mean, min) "
              "| Y_CM awake | Y_CM sleeping | max overlap / d_S (awake, sleeping) | sleepers on the blade "
              "| far-field median speed awake [m/s] (sleep.speed) |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in result["rows"]:
-        lines.append(f"| {r['pass']} | {r['wall_off']:.1f} | {r['wall_on']:.1f} | {r['speedup_median']:.2f} "
+        lines.append(f"| {r['pass']} ({r['chunks']}) | {r['wall_off']:.1f} | {r['wall_on']:.1f} | {r['speedup_median']:.2f} "
                      f"({r['speedup_min']:.2f}-{r['speedup_max']:.2f}) | {r['awake_mean']:.3f}, {r['awake_min']:.3f} "
                      f"| {r['ycm_off']:.4f} | {r['ycm_on']:.4f} | {r['max_overlap_off_over_dS']:.3f}, "
                      f"{r['max_overlap_on_over_dS']:.3f} | {r['sleepers_touching_blade']} "

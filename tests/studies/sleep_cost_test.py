@@ -9,8 +9,9 @@ pytestmark = pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWar
 
 def test_thresholds_that_never_trigger_give_the_awake_run_bit_for_bit(tmp_path):
     scene = tiny_scene("sleep.speed=1e-12", "sleep.wake_behind=1.0")
-    result = SC.sleep_cost(scene, passes=1, chunks_per_pass=3, log=None)
-    (row,) = result["rows"]
+    result = SC.sleep_cost(scene, passes=2, chunks_per_pass=4, log=None, max_chunks=3)
+    (row,) = result["rows"]  # stopped after 3 of the first pass's 4 chunks
+    assert row["chunks"] == 3 and result["summary"]["max_chunks"] == 3
     assert row["awake_mean"] == 1.0 and row["awake_min"] == 1.0
     assert row["ycm_on"] == row["ycm_off"]  # nobody asleep: the same trajectory
     assert row["max_overlap_on_over_dS"] == row["max_overlap_off_over_dS"]
