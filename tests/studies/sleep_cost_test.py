@@ -18,4 +18,4 @@ def test_thresholds_that_never_trigger_give_the_awake_run_bit_for_bit(tmp_path):
     assert row["wall_on"] > 0 and row["speedup_min"] <= row["speedup_median"] <= row["speedup_max"]
     assert row["far_field_median_speed"] > row["sleep_speed"]  # why nobody slept
     paths = SC.write(result, tmp_path)
-    assert "| 1 |" in (tmp_path / "sleep.md").read_text() and len(paths) == 2
+    assert "| 1 (3) |" in (tmp_path / "sleep.md").read_text() and len(paths) == 2
