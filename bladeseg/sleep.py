@@ -16,6 +16,7 @@ from typing import Optional
 import numpy as np
 
 from bladeseg import kinds as K
+from bladeseg.space import wrap_periodic
 
 __all__ = ["SleepParams", "BladePath", "blade_path", "step_arguments", "NO_SLEEP_ARGUMENTS"]
 
@@ -60,19 +61,17 @@ class BladePath:
     vz: float
 
     def z(self, t: float, lz: float) -> float:
-        return (self.z0 + self.vz * t) % lz
+        return float(wrap_periodic(self.z0 + self.vz * t, lz))
 
 
-def blade_path(state) -> Optional[BladePath]:
+def blade_path(kind, anchor, prescribed_velocity) -> Optional[BladePath]:
     """The path of the blade's spheres (one sphere thick: one streamwise
-    position), from the engine's anchors; None without a blade."""
-    kind = state.kind.to_numpy()
-    blade = np.nonzero(kind == K.BLADE)[0]
+    position) from host copies of the engine's kinds, anchors and prescribed
+    velocities; None without a blade."""
+    blade = np.nonzero(np.asarray(kind) == K.BLADE)[0]
     if len(blade) == 0:
         return None
-    anchor = state.anchor.to_numpy()[blade, 2]
-    velocity = state.prescribed_velocity.to_numpy()[blade, 2]
-    return BladePath(float(anchor.mean()), float(velocity[0]))
+    return BladePath(float(np.asarray(anchor)[blade, 2].mean()), float(np.asarray(prescribed_velocity)[blade[0], 2]))
 
 
 NO_SLEEP_ARGUMENTS = (0.0, 1.0, 0.0, 0.0, -1.0, -1.0)

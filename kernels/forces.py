@@ -19,6 +19,11 @@ import taichi as ti
 from bladeseg.config.sections import TANGENTIAL_RATIO  # k_t/k_n = gamma_t/gamma_n, one home
 from bladeseg.kinds import FIRST_KINEMATIC
 
+SLEEPING, FROZEN = 1, 2
+"""Values of the sleep effect's ``asleep`` field besides 0 (awake): a free sleeper,
+and the wall, which never moves (kernels/sleep.py). A pair is frozen when its
+partner's value is either."""
+
 from .contact import (effective_mass, normal_force, rotate_history,
                       surface_relative_velocity, tangential_force)
 from .space import minimum_image
@@ -114,9 +119,10 @@ def sum_awake_forces(i, s: ti.template(), nl: ti.template(), dt):
         if ti.static(s.rotation and s.friction):
             t += t_own
         if ti.static(s.sleep):
+            # the same value from any thread: no race on the result
             j = nl.index[i, k]
-            if s.asleep[j] != 0 and s.kind[j] < FIRST_KINEMATIC:
-                s.touched[j] = 1  # the same value from any thread: no race on the result
+            if s.asleep[j] == SLEEPING:
+                s.touched[j] = 1
     s.force[i] = f
     if ti.static(s.rotation):
         s.torque[i] = t

@@ -36,18 +36,18 @@ def is_finite(x):
 def advance(i, s: ti.template(), nl: ti.template(), dt, t_next, g, half_skin_sq, half_kin_skin_sq, sp, stale):
     """Symplectic Euler for free particle i, prescribed motion for kinematic ones,
     then the rebuild and validity checks of the new position. With the sleep
-    effect a sleeper is left where it is unless it wakes (kernels/sleep.py)."""
+    effect a sleeper that stays asleep is left as it is, unchecked: it has not
+    moved since the step that checked it (kernels/sleep.py)."""
     # wall spheres are frozen: nothing moves, nothing to check
-    if s.kind[i] != WALL:
+    still = s.kind[i] == WALL
+    if ti.static(s.sleep):
+        if not still and s.asleep[i] != 0:
+            still = stays_asleep(i, s, nl, g, sp, stale)
+    if not still:
         p = s.position[i]
         allowed = half_skin_sq
         if s.kind[i] < FIRST_KINEMATIC:
-            awake = True
-            if ti.static(s.sleep):
-                if s.asleep[i] != 0:
-                    awake = not stays_asleep(i, s, nl, g, sp, stale)
-            if awake:
-                p = integrate_free(i, p, s, nl, dt, g, sp)
+            p = integrate_free(i, p, s, nl, dt, g, sp)
         else:
             if ti.static(s.kinematic):
                 unwrapped = s.anchor[i] + s.prescribed_velocity[i] * t_next

@@ -21,7 +21,7 @@ import taichi as ti
 
 from bladeseg.kinds import FIRST_KINEMATIC, WALL
 
-from .forces import partner_share
+from .forces import FROZEN, SLEEPING, partner_share
 from .space import minimum_image
 
 SPEED_SQ, CALM_STEPS, FORCE_PER_MASS, ZONE_Z, ZONE_BEHIND, ZONE_AHEAD = range(6)
@@ -79,21 +79,20 @@ def count_calm(i, s: ti.template(), net, p, sp):
     if calm:
         s.calm_steps[i] += 1
         if s.calm_steps[i] >= ti.cast(sp[CALM_STEPS], ti.i32):
-            s.asleep[i] = 1
+            s.asleep[i] = SLEEPING
             s.velocity[i] = ti.Vector.zero(s.real, 3)
             if ti.static(s.rotation):
                 s.angular_velocity[i] = ti.Vector.zero(s.real, 3)
     else:
         s.calm_steps[i] = 0
         s.rest_force[i] = net
-    s.touched[i] = 0
 
 
 @ti.kernel
 def wake_all(s: ti.template()):
     """Everyone free awake with a fresh count; the wall sleeps (it never moves)."""
     for i in range(s.n):
-        s.asleep[i] = 1 if s.kind[i] == WALL else 0
+        s.asleep[i] = FROZEN if s.kind[i] == WALL else 0
         s.calm_steps[i] = 0
         s.touched[i] = 0
         s.rest_force[i] = ti.Vector.zero(s.real, 3)

@@ -150,8 +150,10 @@ class Engine:
         s.tag.from_numpy(np.arange(self.n, dtype=np.int32))
         # anchors are where kinematic particles stand at t = 0
         t0 = self.time
-        s.anchor.from_numpy(p.position - vel * t0 * kin[:, None])
-        s.prescribed_velocity.from_numpy(np.where(kin[:, None], vel, 0.0))
+        anchor = p.position - vel * t0 * kin[:, None]
+        prescribed = np.where(kin[:, None], vel, 0.0)
+        s.anchor.from_numpy(anchor)
+        s.prescribed_velocity.from_numpy(prescribed)
         s.force.fill(0)
         if s.rotation:
             w = p.angular_velocity.copy()
@@ -165,7 +167,8 @@ class Engine:
         self.rows.count.fill(0)
         if s.sleep:
             ksleep.wake_all(s)
-        self.blade_path = blade_path(s)
+        # where the wake zone is (only the sleep effect asks)
+        self.blade_path = blade_path(p.kind, anchor, prescribed) if s.sleep else None
 
     # ---------------------------------------------------------------- stepping
     @property
@@ -281,7 +284,8 @@ class Engine:
             pos = pos + s.image.to_numpy() * np.array([self.box.lx, self.box.ly, self.box.lz])
         anchor[blade] = pos[blade] - self.blade_velocity * self.time
         s.anchor.from_numpy(anchor)
-        self.blade_path = blade_path(s)
+        if s.sleep:
+            self.blade_path = blade_path(kind, anchor, pv)
 
     # ---------------------------------------------------------------- checkpoints
     def state_dict(self) -> dict:

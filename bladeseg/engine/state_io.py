@@ -86,7 +86,8 @@ def load_state_dict(engine, d: dict):
     kn.build_reverse(s, r)
     engine.step_count = int(d["step"])
     engine.blade_velocity = np.asarray(d["blade_velocity"], dtype=np.float64)
-    engine.blade_path = blade_path(s)
+    if s.sleep:
+        engine.blade_path = blade_path(d["state.kind"], d["state.anchor"], d["state.prescribed_velocity"])
     saved_skins = (float(d.get("skin", np.nan)), float(d.get("kinematic_skin", np.nan)))
     if saved_skins != (engine.skin, engine.kinematic_skin):
         # rows listed for other skins are not valid for these: list afresh

@@ -135,6 +135,10 @@ class PassRecorder(Writer):
     Time averages do not: the pass-end state is the next pass's first sample,
     so the mean speed would count it twice, and the velocity field's 0.1 s
     windows would gain a one-sample window at the end of every pass."""
+    needs_particles = True
+    """Hand :meth:`begin` and :meth:`sample` the particles and the blade's
+    position (a host copy of the engine); a recorder that reads the engine
+    itself sets False and gets None for both."""
 
     def __init__(self, scene, passes, every_steps, cache: Optional[SampleCache] = None):
         super().__init__(PassSampling(passes, every_steps))
@@ -149,8 +153,10 @@ class PassRecorder(Writer):
         return run.blade_start_step + (n - 1) * run.steps_per_pass
 
     def write(self, run, moment, record):
-        p = self.cache.get(run, moment, record)
-        blade_z = blade_z_of(p, self.scene.L_z)
+        p, blade_z = None, None
+        if self.needs_particles:
+            p = self.cache.get(run, moment, record)
+            blade_z = blade_z_of(p, self.scene.L_z)
         if moment.kind == "pass":
             n = moment.pass_number
             if self.current == n and self.trigger.chosen(n):

@@ -8,38 +8,35 @@ pass). Each sample is one count on the device (no copy of the particles).
 from __future__ import annotations
 
 from bladeseg.io import flow as F
-from bladeseg.sim.recorders import CsvRows, PassSampling, interval_steps
-from bladeseg.sim.writer import Writer
+from bladeseg.sim.recorders import CsvRows, PassRecorder, interval_steps
 
 __all__ = ["AwakeRecorder"]
 
 
-class AwakeRecorder(Writer):
+class AwakeRecorder(PassRecorder):
     """Per pass: mean, smallest and largest fraction of the free particles awake."""
     name = "awake"
+    sample_at_end = False
+    needs_particles = False
 
     def __init__(self, scene, sample_interval=None):
         interval = scene.record.sample_interval if sample_interval is None else sample_interval
-        super().__init__(PassSampling(None, interval_steps(interval, scene.dt)))
+        super().__init__(scene, None, interval_steps(interval, scene.dt))
         self.table = CsvRows(F.AWAKE, F.AWAKE_COLUMNS)
-        self.current = None
         self.samples = []
 
-    def attach(self, run):
-        self.trigger.configure(run.blade_start_step, run.steps_per_pass)
+    def begin(self, run, n, particles, blade_z):
+        self.samples = []
 
-    def write(self, run, moment, record):
-        fraction = run.engine.awake_count() / max(1, run.engine.n_free)
-        if moment.kind == "pass":
-            n = moment.pass_number
-            if self.current == n and self.samples:
-                self.table.add(run.out_dir, [{
-                    "pass": n, "awake_fraction_mean": sum(self.samples) / len(self.samples),
-                    "awake_fraction_min": min(self.samples), "awake_fraction_max": max(self.samples),
-                    "samples": len(self.samples)}])
-            self.current, self.samples = n + 1, [fraction]
-        elif self.current is not None:
-            self.samples.append(fraction)
+    def sample(self, run, moment, particles, blade_z):
+        self.samples.append(run.engine.awake_count() / max(1, run.engine.n_free))
+
+    def end(self, run, n):
+        self.table.add(run.out_dir, [{
+            "pass": n, "awake_fraction_mean": sum(self.samples) / len(self.samples),
+            "awake_fraction_min": min(self.samples), "awake_fraction_max": max(self.samples),
+            "samples": len(self.samples)}])
+        self.samples = []
 
     def state(self):
         return {"current": self.current, "samples": list(self.samples)}

@@ -27,8 +27,9 @@ import numpy as np
 
 from bladeseg import config as S
 from bladeseg import kinds as K
-from bladeseg.sim.measure import measure_record
+from bladeseg.sim.measure import blade_z_of, measure_record
 from bladeseg.sim.settle import make_engine, settled_engine
+from bladeseg.space import relative_to
 
 __all__ = ["sleep_cost", "COLUMNS", "markdown"]
 
@@ -42,8 +43,7 @@ def far_field_speed(engine, scene) -> float:
     ``[sleep]`` table: what the calm threshold is up against."""
     p = engine.particles()
     free = p.kind < K.FIRST_KINEMATIC
-    z_blade = engine.blade_path.z(engine.time, scene.L_z) if engine.blade_path else 0.0
-    dz = (p.position[free, 2] - z_blade + 0.5 * scene.L_z) % scene.L_z - 0.5 * scene.L_z
+    dz = relative_to(p.position[free, 2], blade_z_of(p, scene.L_z), scene.L_z)
     outside = (dz < -scene.sleep.wake_behind * scene.h) | (dz > scene.sleep.wake_ahead * scene.h)
     speed = np.linalg.norm(p.velocity[free][outside], axis=1)
     return float(np.median(speed)) if speed.size else math.nan
