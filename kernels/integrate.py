@@ -113,6 +113,19 @@ def place_kinematic(s: ti.template(), t: ti.f64):
             s.position[i] = wrap_periodic(s.anchor[i] + s.prescribed_velocity[i] * t, s.box[None][0], s.box[None][2])
 
 
+@ti.func
+def kinetic_energy_of(i, s: ti.template()):
+    """Translational + rotational kinetic energy of particle i [J, f64]; zero for kinematic ones."""
+    e = ti.cast(0.0, ti.f64)
+    if s.kind[i] < FIRST_KINEMATIC:
+        v = ti.cast(s.velocity[i], ti.f64)
+        e = 0.5 * ti.cast(s.mass[i], ti.f64) * v.norm_sqr()
+        if ti.static(s.rotation):
+            w = ti.cast(s.angular_velocity[i], ti.f64)
+            e += 0.5 * w.norm_sqr() / ti.cast(s.inv_inertia[i], ti.f64)
+    return e
+
+
 @ti.kernel
 def kinetic_energy(s: ti.template()) -> ti.f64:
     """Translational + rotational kinetic energy of the free particles [J].
@@ -129,3 +142,22 @@ def kinetic_energy(s: ti.template()) -> ti.f64:
                 w = ti.cast(s.angular_velocity[i], ti.f64)
                 e += 0.5 * w.norm_sqr() / ti.cast(s.inv_inertia[i], ti.f64)
     return e
+
+
+@ti.kernel
+def kinetic_energy_blocked(s: ti.template()) -> ti.f64:
+    """:func:`kinetic_energy` for GPU backends, as deterministic but summed in
+    blocks (each block in index order, then the blocks in order): a serial
+    loop runs on one GPU thread, and Taichi's Vulkan backend skips serialized
+    loops past 65 535 iterations (kernels/neighbor_parallel.py). Its last bits
+    differ from the serial sum's."""
+    for b in range(s.energy_block.shape[0]):
+        e = ti.cast(0.0, ti.f64)
+        for i in range(b * s.energy_block_size, ti.min((b + 1) * s.energy_block_size, s.n)):
+            e += kinetic_energy_of(i, s)
+        s.energy_block[b] = e
+    total = ti.cast(0.0, ti.f64)
+    ti.loop_config(serialize=True)
+    for b in range(s.energy_block.shape[0]):
+        total += s.energy_block[b]
+    return total

@@ -28,6 +28,7 @@ from bladeseg.space import Box
 from bladeseg.kernels import forces as kf
 from bladeseg.kernels import integrate as ki
 from bladeseg.kernels import neighbor as kn
+from bladeseg.kernels import neighbor_parallel as knp
 from bladeseg.kernels import sleep as ksleep
 from bladeseg.kernels.status import StepStatus
 
@@ -61,6 +62,8 @@ class Engine:
     kinematic_speed : float      the prescribed speed the default kinematic skin is sized for
     neighbor_capacity : int      partners per row; grown automatically on overflow
     sleep     : SleepParams      when particles at rest sleep; required with ``effects.sleep``
+    parallel_rebuild : bool      sort and reverse lists without serial loops (default: on GPU
+                                 backends only); the same bits either way
 
     Lists stay valid while every free particle has moved less than skin/2 and
     every kinematic one less than kinematic_skin/2 since the last rebuild:
@@ -75,8 +78,11 @@ class Engine:
                  blade_velocity=(0.0, 0.0, 0.1), gravity=(0.0, -9.8, 0.0), skin: float | None = None,
                  kinematic_skin: float | None = None, kinematic_speed: float | None = None,
                  neighbor_capacity: int | None = None, step: int = 0, state: dict | None = None,
-                 sleep: SleepParams | None = None):
+                 sleep: SleepParams | None = None, parallel_rebuild: bool | None = None):
         self.rt = runtime.ensure_init()
+        # serial loops run on one GPU thread (and Vulkan skips long ones): GPU
+        # backends sort in parallel, to the same bits (kernels/neighbor_parallel.py)
+        self.parallel_rebuild = self.rt.arch != "cpu" if parallel_rebuild is None else bool(parallel_rebuild)
         self.contact = contact or ContactModel()
         self.effects = effects or Effects()
         if self.effects.sleep != (sleep is not None):
@@ -178,13 +184,14 @@ class Engine:
     def rebuild(self):
         """Re-sort particles by cell and rebuild the Verlet rows, carrying history."""
         s, g = self.state, self.grid
-        kn.sort_by_cell(s, g)
+        sort = knp if self.parallel_rebuild else kn
+        sort.sort_by_cell(s, g)
         kn.gather_permuted(s, g, self.rows)
         kn.scatter_permuted(s)
         while True:
             kn.build_rows(s, g, self.rows, self.skin, 0.5 * (self.skin + self.kinematic_skin))
             if int(self.rows.needed[None]) == 0:
-                kn.build_reverse(s, self.rows)
+                sort.build_reverse(s, self.rows)
             needed = int(self.rows.needed[None])
             if needed == 0:
                 break
@@ -298,6 +305,8 @@ class Engine:
 
     # ---------------------------------------------------------------- diagnostics
     def kinetic_energy(self) -> float:
+        if self.parallel_rebuild:  # no long serial loop on a GPU: summed in blocks
+            return float(ki.kinetic_energy_blocked(self.state))
         return float(ki.kinetic_energy(self.state))
 
     def max_overlap(self) -> float:

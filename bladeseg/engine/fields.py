@@ -101,6 +101,10 @@ class ParticleState:
         self.box = ti.Vector.field(3, ti.f64)
         self.inv_box = ti.Vector.field(3, ti.f64)
         fb.place(self.status, self.bad_index, self.box, self.inv_box)
+        # partial sums of the kinetic energy on GPU backends (kernels/integrate.py)
+        self.energy_block_size = max(1, math.isqrt(self.n - 1) + 1)
+        self.energy_block = ti.field(ti.f64)
+        place_dense(fb, -(-self.n // self.energy_block_size), self.energy_block)
         self._tree = fb.finalize()
         self.write_constants()
 
@@ -156,8 +160,13 @@ class CellGrid:
         fb = ti.FieldsBuilder()
         self.cell_count, self.cell_start, self.fill = ti.field(ti.i32), ti.field(ti.i32), ti.field(ti.i32)
         place_dense(fb, ncell, self.cell_count, self.cell_start, self.fill)
-        self.cell_of, self.perm = ti.field(ti.i32), ti.field(ti.i32)
-        place_dense(fb, int(n), self.cell_of, self.perm)
+        self.cell_of, self.perm, self.rank = ti.field(ti.i32), ti.field(ti.i32), ti.field(ti.i32)
+        place_dense(fb, int(n), self.cell_of, self.perm, self.rank)
+        # the parallel sort's two-level scan (kernels/neighbor_parallel.py): blocks of
+        # ~sqrt(cells) cells, so both levels are ~sqrt(cells) long
+        self.scan_block = max(1, math.isqrt(ncell - 1) + 1)
+        self.block_sum, self.block_offset = ti.field(ti.i32), ti.field(ti.i32)
+        place_dense(fb, -(-ncell // self.scan_block), self.block_sum, self.block_offset)
         self.inv_cell_size = ti.Vector.field(3, ti.f64)
         fb.place(self.inv_cell_size)
         self._tree = fb.finalize()

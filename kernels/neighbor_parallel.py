@@ -1,0 +1,117 @@
+"""The rebuild's counting sort and reverse-slot lists without serial loops,
+for GPU backends; results identical to the serial kernels of
+kernels/neighbor.py, bit for bit.
+
+Why not the serial loops everywhere: on a GPU a serial loop runs on one
+thread, and Taichi's Vulkan backend silently skips a serialized loop of more
+than 65 535 iterations (measured with Taichi 1.7.4 on lavapipe: the loop body
+never runs, no error), which left ``cell_start`` and ``perm`` zero for grids
+or beds past that size.
+
+Determinism without serial order: integer atomics hand out slots in an order
+that depends on thread timing, so each short segment (a cell's particles, a
+particle's reverse slots) is sorted afterwards by its values. The serial
+kernels produce exactly these sorted segments (stable counting sort: a cell's
+particles in ascending index; reverse slots appended in row order, so in
+ascending slot value), hence the same bits on every backend.
+
+The exclusive scan of the cell counts is two-level: blocks of ``g.scan_block``
+cells summed in parallel, each block's offset the sum of the blocks before it
+(computed in parallel; ~sqrt(cells) blocks of ~sqrt(cells) cells).
+Integer sums are exact, so the order does not matter.
+
+Objects passed as ``ti.template()`` are those of kernels/neighbor.py; the
+grid also carries ``rank`` (per particle) and ``block_sum``, ``block_offset``.
+"""
+import taichi as ti
+
+from bladeseg.kinds import FIRST_KINEMATIC
+
+from .neighbor import cell_coords, cell_id
+
+
+@ti.func
+def sort_segment(f: ti.template(), row, start, length):
+    """Insertion sort of ``f[row, start:start + length]`` (``row`` < 0: a 1-D
+    field) in ascending order; segments are a few entries long."""
+    for a in range(start + 1, start + length):
+        a_val = read(f, row, a)
+        b = a - 1
+        while b >= start and read(f, row, b) > a_val:
+            write(f, row, b + 1, read(f, row, b))
+            b -= 1
+        write(f, row, b + 1, a_val)
+
+
+@ti.func
+def read(f: ti.template(), row, k):
+    v = 0
+    if ti.static(len(f.shape) == 1):
+        v = f[k]
+    else:
+        v = f[row, k]
+    return v
+
+
+@ti.func
+def write(f: ti.template(), row, k, v):
+    if ti.static(len(f.shape) == 1):
+        f[k] = v
+    else:
+        f[row, k] = v
+
+
+@ti.kernel
+def sort_by_cell(s: ti.template(), g: ti.template()):
+    """perm[new] = old index, particles ordered by cell, ascending index within
+    a cell (the serial kernel's stable order)."""
+    for c in range(g.cell_count.shape[0]):
+        g.cell_count[c] = 0
+    for i in range(s.n):
+        cx, cy, cz = cell_coords(s.position[i], g)
+        c = cell_id(cx, cy, cz, g)
+        g.cell_of[i] = c
+        g.rank[i] = ti.atomic_add(g.cell_count[c], 1)
+    # exclusive scan, two levels
+    for b in range(g.block_sum.shape[0]):
+        total = 0
+        for c in range(b * g.scan_block, ti.min((b + 1) * g.scan_block, g.cell_count.shape[0])):
+            total += g.cell_count[c]
+        g.block_sum[b] = total
+    for b in range(g.block_sum.shape[0]):
+        offset = 0
+        for a in range(b):
+            offset += g.block_sum[a]
+        g.block_offset[b] = offset
+    for b in range(g.block_sum.shape[0]):
+        running = g.block_offset[b]
+        for c in range(b * g.scan_block, ti.min((b + 1) * g.scan_block, g.cell_count.shape[0])):
+            g.cell_start[c] = running
+            running += g.cell_count[c]
+    for i in range(s.n):
+        g.perm[g.cell_start[g.cell_of[i]] + g.rank[i]] = i
+    for c in range(g.cell_count.shape[0]):
+        sort_segment(g.perm, -1, g.cell_start[c], g.cell_count[c])
+
+
+@ti.kernel
+def build_reverse(s: ti.template(), nl: ti.template()):
+    """For each free particle, the slots of the rows where it is the partner,
+    in ascending slot order (the serial kernel's row order). On overflow the
+    kept slots differ from the serial kernel's, but ``needed`` is set and the
+    engine grows the rows and rebuilds before anything reads them."""
+    for j in range(s.n):
+        nl.reverse_count[j] = 0
+    for i, k in ti.ndrange(s.n, nl.capacity):
+        if k < nl.count[i]:
+            j = nl.index[i, k]
+            if s.kind[j] < FIRST_KINEMATIC:
+                m = ti.atomic_add(nl.reverse_count[j], 1)
+                if m < nl.capacity:
+                    nl.reverse_slot[j, m] = i * nl.capacity + k
+                else:
+                    ti.atomic_max(nl.needed[None], m + 1)
+    for j in range(s.n):
+        count = ti.min(nl.reverse_count[j], nl.capacity)
+        nl.reverse_count[j] = count
+        sort_segment(nl.reverse_slot, j, 0, count)
