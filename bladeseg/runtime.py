@@ -43,7 +43,7 @@ _current: Runtime | None = None
 
 
 def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
-         debug: bool = False, quiet: bool = True) -> Runtime:
+         debug: bool = False, quiet: bool = True, kernel_profiler: bool = False) -> Runtime:
     """Start Taichi once. Calling again with the same settings is a no-op;
     different settings raise, because re-initialising would destroy live fields."""
     global _current
@@ -63,6 +63,8 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
         return _current
     kwargs = dict(arch=getattr(ti, arch), default_fp=want.real, default_ip=ti.i32,
                   debug=debug, offline_cache=True)
+    if kernel_profiler:  # per-kernel times (bladeseg bench engine --profile); it syncs after each kernel
+        kwargs["kernel_profiler"] = True
     if not quiet:  # quiet: the TI_LOG_LEVEL=warn that bladeseg sets on import
         kwargs["log_level"] = ti.INFO
     if threads is not None and arch == "cpu":

@@ -20,7 +20,9 @@ def register(subparsers):
     e = which.add_parser("engine", help="blade-phase throughput on the study's shallow scene",
                          description=bench.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
                          examples=(("bladeseg bench engine --steps 500 --threads 1,2",
-                                    "f64 and f32 on 1 and 2 threads"),))
+                                    "f64 and f32 on 1 and 2 threads"),
+                                   ("bladeseg bench engine --precision f64 --threads 1 --effects-off '' "
+                                    "--repeats 1 --profile", "where a step's time goes")))
     e.add_argument("--scene", choices=sorted(bench.SCENES), default="paper")
     e.add_argument("--steps", type=int, default=2000, help="timed blade-phase steps per configuration")
     e.add_argument("--arch", default="cpu")
@@ -36,6 +38,9 @@ def register(subparsers):
     e.add_argument("--repeats", type=int, default=3,
                    help="alternating rounds; the table reports each configuration's median (shared "
                         "machines scatter single runs by 10-30 %%)")
+    e.add_argument("--profile", action="store_true",
+                   help="after the timed rounds, one profiled run per configuration: the share of the "
+                        "pair forces, integration, rebuild and host, and a roofline estimate")
     e.add_argument("--json", action="store_true")
     e.set_defaults(handler=run)
 
@@ -51,5 +56,5 @@ def run(args) -> int:
             raise UsageError("LAMMPS peer bench not found; pass its path: --lammps PATH/peers/lammps/bench")
     bench.bench_engine(args.scene, args.steps, args.arch, args.precision.split(","), args.threads.split(","),
                        args.effects_off, lammps, args.lammps_configs.split(","), args.set or (), args.repeats,
-                       args.json)
+                       args.json, args.profile)
     return 0

@@ -54,14 +54,17 @@ def effects_off_overrides(names: str) -> list:
 
 
 def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", precision: str = "f64",
-            threads=None, effects_off: str = "", settle_only: bool = False, overrides=()) -> dict:
+            threads=None, effects_off: str = "", settle_only: bool = False, overrides=(),
+            profile: bool = False) -> dict:
     """One configuration in this process (its runtime is started here): the
     settled bed (f64, cached), then ``steps`` timed blade-phase steps after 20
     for compilation and warm-up. With ``effects_off`` the same settled bed runs
     with those effects compiled out; with ``settle_only`` only the bed is
-    prepared."""
+    prepared. With ``profile`` the steps run under Taichi's kernel profiler
+    instead (:mod:`bladeseg.studies.kernel_time`): the record holds where the
+    time went, and its throughput is the profiled one (slower)."""
     from bladeseg import runtime
-    runtime.init(arch=arch, precision=precision, threads=threads)
+    runtime.init(arch=arch, precision=precision, threads=threads, kernel_profiler=profile)
     from bladeseg.sim import settle as prepare
     sc = bench_scene(scene_name, overrides)
     settle_scene = sc.with_overrides(["numerics.precision=f64"])
@@ -77,10 +80,15 @@ def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", pre
                                      blade_moving=True)
     engine.step(20)  # compile and warm up
     rebuilds0 = engine.stats.rebuilds
+    extra = {}
     t0 = time.perf_counter()
-    engine.step(steps)
+    if profile:
+        from bladeseg.studies.kernel_time import profile_engine
+        extra["profile"] = profile_engine(engine, steps)
+    else:
+        engine.step(steps)
     loop = time.perf_counter() - t0
-    return dict(engine="bladeseg", scene=scene_name, arch=arch, precision=precision,
+    return dict(**extra, engine="bladeseg", scene=scene_name, arch=arch, precision=precision,
                 threads=threads, effects=str(engine.effects), atoms=engine.n, steps=steps,
                 loop_s=loop, steps_per_s=steps / loop, atom_steps_per_s=engine.n * steps / loop,
                 rebuilds=engine.stats.rebuilds - rebuilds0, neighbor_capacity=engine.rows.capacity,
@@ -121,7 +129,7 @@ def run_lammps(script: Path, scene_name: str, config: str, steps: int) -> list:
 
 def bench_engine(scene_name="paper", steps=2000, arch="cpu", precisions=("f64", "f32"), threads=("1", "2"),
                  effects_off="friction,rotation", lammps: Path | None = None, lammps_configs=("serial", "mpi2"),
-                 overrides=(), repeats=3, as_json=False) -> list:
+                 overrides=(), repeats=3, as_json=False, profile=False) -> list:
     """Time every configuration (precision x threads, plus ``effects_off`` at
     the first precision and the last thread count) ``repeats`` times, each in
     its own process, alternating with the LAMMPS peer's configurations when
@@ -153,10 +161,19 @@ def bench_engine(scene_name="paper", steps=2000, arch="cpu", precisions=("f64", 
                 if not as_json:
                     print(_line(rec), flush=True)
     summary = summarize(rows)
+    profiles = []
+    if profile:  # once per configuration, after the timed rounds (the profiler slows what it measures)
+        from bladeseg.studies.kernel_time import profile_table
+        for prec, thr, off in configs:
+            if not off:
+                args = _worker_args(scene_name, steps, arch, overrides, precision=prec, threads=thr, profile=True)
+                profiles.append(run_worker(WORKER_MODULE, args))
     if as_json:
-        print(json.dumps({"runs": rows, "summary": summary}, indent=1))
+        print(json.dumps({"runs": rows, "summary": summary, "profiles": profiles}, indent=1))
     else:
         print(table(summary))
+        for rec in profiles:
+            print("\n" + profile_table(rec))
     return summary
 
 
@@ -223,8 +240,10 @@ def _worker(argv) -> dict:
     ap.add_argument("--effects-off", default="")
     ap.add_argument("--settle-only", action="store_true")
     ap.add_argument("--set", action="append")
+    ap.add_argument("--profile", action="store_true")
     a = ap.parse_args(argv)
-    return measure(a.scene, a.steps, a.arch, a.precision, a.threads, a.effects_off, a.settle_only, a.set or ())
+    return measure(a.scene, a.steps, a.arch, a.precision, a.threads, a.effects_off, a.settle_only, a.set or (),
+                   a.profile)
 
 
 if __name__ == "__main__":
