@@ -91,18 +91,25 @@ def integrate_free(i, p_old, s: ti.template(), nl: ti.template(), dt, g, sp):
 
 
 @ti.kernel
-def step(s: ti.template(), nl: ti.template(), dt: ti.f64, t_next: ti.f64,
-         gravity: ti.types.vector(3, ti.f64), half_skin_sq: ti.f64, half_kin_skin_sq: ti.f64,
-         sp: ti.types.vector(6, ti.f64), stale: ti.i32) -> ti.i32:
+def step(s: ti.template(), nl: ti.template(), t_next: ti.f64, stale: ti.i32) -> ti.i32:
     """One time step: pair forces, then integration. Returns the status word.
-    ``sp`` and ``stale``: the sleep effect's arguments (kernels/sleep.py)."""
+    The engine's constants come from ``s.step_constants`` (dt, gravity, the
+    squared half skins) and the sleep effect's arguments from ``s.sleep_args``
+    (kernels/sleep.py), not as kernel arguments: Taichi's Python side spends
+    hundreds of microseconds per launch on each vector argument. ``stale``:
+    the pair buffers do not match the rows (only sleepers care)."""
     s.status[None] = 0
     s.bad_index[None] = s.n
+    c = s.step_constants[None]
+    dt = c[0]
     for i in range(s.n):
         sum_pair_forces(i, s, nl, dt, stale)
-    g = ti.cast(gravity, s.real)
+    g = ti.cast(ti.Vector([c[1], c[2], c[3]]), s.real)
+    sp = ti.Vector.zero(ti.f64, 6)
+    if ti.static(s.sleep):
+        sp = s.sleep_args[None]
     for i in range(s.n):
-        advance(i, s, nl, dt, t_next, g, half_skin_sq, half_kin_skin_sq, sp, stale)
+        advance(i, s, nl, dt, t_next, g, c[4], c[5], sp, stale)
     return s.status[None]
 
 

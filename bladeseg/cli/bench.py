@@ -22,8 +22,11 @@ def register(subparsers):
                          examples=(("bladeseg bench engine --steps 500 --threads 1,2",
                                     "f64 and f32 on 1 and 2 threads"),
                                    ("bladeseg bench engine --precision f64 --threads 1 --effects-off '' "
-                                    "--repeats 1 --profile", "where a step's time goes")))
-    e.add_argument("--scene", choices=sorted(bench.SCENES), default="paper")
+                                    "--repeats 1 --profile", "where a step's time goes"),
+                                   ("bladeseg bench engine --arch cuda --scene paper,deep,wide --precision "
+                                    "f64,f32 --effects-off '' --repeats 3 --json", "a GPU, three bed sizes")))
+    e.add_argument("--scene", default="paper",
+                   help=f"comma list of {', '.join(bench.SCENES)} (each its own table)")
     e.add_argument("--steps", type=int, default=2000, help="timed blade-phase steps per configuration")
     e.add_argument("--arch", default="cpu")
     e.add_argument("--precision", default="f64,f32", help="comma list of f64, f32")
@@ -54,7 +57,16 @@ def run(args) -> int:
         lammps = Path(args.lammps) if args.lammps != "auto" else bench.find_lammps_bench()
         if lammps is None or not lammps.exists():
             raise UsageError("LAMMPS peer bench not found; pass its path: --lammps PATH/peers/lammps/bench")
-    bench.bench_engine(args.scene, args.steps, args.arch, args.precision.split(","), args.threads.split(","),
-                       args.effects_off, lammps, args.lammps_configs.split(","), args.set or (), args.repeats,
-                       args.json, args.profile)
+    scenes = [s.strip() for s in args.scene.split(",") if s.strip()]
+    unknown = [s for s in scenes if s not in bench.SCENES]
+    if unknown or not scenes:
+        raise UsageError(f"--scene: unknown scene {(unknown or [''])[0]!r}; choose from {', '.join(bench.SCENES)}")
+    if lammps and any(s not in ("paper", "small") for s in scenes):
+        raise UsageError("the LAMMPS peer runs the paper and small scenes only: drop --lammps for the others")
+    # threads are a CPU setting: a GPU backend runs one configuration per precision
+    threads = args.threads.split(",") if args.arch == "cpu" else [""]
+    for scene in scenes:
+        bench.bench_engine(scene, args.steps, args.arch, args.precision.split(","), threads,
+                           args.effects_off, lammps, args.lammps_configs.split(","), args.set or (),
+                           args.repeats, args.json, args.profile)
     return 0

@@ -121,6 +121,8 @@ class Engine:
         if state is not None:
             cap = int(state["rows.capacity"])
         self.rows = self._new_rows(cap)
+        self.state.step_constants[None] = [self.dt, *self.gravity, (0.5 * self.skin) ** 2,
+                                           (0.5 * self.kinematic_skin) ** 2]
         self._load(particles)
         if state is not None:
             self.load_state_dict(state)
@@ -241,16 +243,14 @@ class Engine:
     def step(self, n: int = 1):
         """Advance n steps."""
         s = self.state
-        g = self.gravity
-        half_skin_sq = (0.5 * self.skin) ** 2
-        half_kin_skin_sq = (0.5 * self.kinematic_skin) ** 2
         dt = self.dt
         for _ in range(int(n)):
             t_next = (self.step_count + 1) * dt
-            sp = step_arguments(self.sleep, self.blade_path, t_next, dt, self.box.lz)
+            if s.sleep:
+                s.sleep_args[None] = step_arguments(self.sleep, self.blade_path, t_next, dt, self.box.lz)
             stale = int(self.stale_pairs)
             self.stale_pairs = False
-            status = ki.step(s, self.rows, dt, t_next, g, half_skin_sq, half_kin_skin_sq, sp, stale)
+            status = ki.step(s, self.rows, t_next, stale)
             self.step_count += 1
             self.stats.steps += 1
             if status:

@@ -101,6 +101,13 @@ class ParticleState:
         self.box = ti.Vector.field(3, ti.f64)
         self.inv_box = ti.Vector.field(3, ti.f64)
         fb.place(self.status, self.bad_index, self.box, self.inv_box)
+        # the step's constants (dt, gravity x y z, (skin/2)^2, (kinematic skin/2)^2), written by
+        # the engine; with the sleep effect its per-step arguments (kernels/sleep.py)
+        self.step_constants = ti.Vector.field(6, ti.f64)
+        fb.place(self.step_constants)
+        if self.sleep:
+            self.sleep_args = ti.Vector.field(6, ti.f64)
+            fb.place(self.sleep_args)
         # partial sums of the kinetic energy on GPU backends (kernels/integrate.py)
         self.energy_block_size = max(1, math.isqrt(self.n - 1) + 1)
         self.energy_block = ti.field(ti.f64)

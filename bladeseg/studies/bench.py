@@ -1,7 +1,9 @@
 """``bladeseg bench engine``: blade-phase throughput on the study's shallow scene.
 
 The scene is ``h5.7-r2.5`` (h = 5.7 d_L, L_x = 6 d_L, L_z = 9.5 h, about
-14 800 particles with wall and blade; ``--scene small`` halves L_x and L_z),
+14 800 particles with wall and blade; ``--scene small`` halves L_x and L_z,
+``deep`` is the h11 beds' depth, ``wide`` eight times the width; a comma
+list times each in turn),
 settled once (cached) and then timed with the blade moving at dt = t_c/50.
 Each configuration (precision x threads x effects) runs in its own process,
 since a process holds one Taichi runtime. Throughput counts every particle
@@ -28,6 +30,10 @@ WORKER_MODULE = "bladeseg.studies.bench"
 SCENES = {
     "paper": [],
     "small": ["domain.width_over_dL=3", "domain.length_over_h=4.75"],
+    # the h11 beds' depth (46 047 particles, docs/performance.md)
+    "deep": ["bed.depth_over_dL=11"],
+    # eight times as wide (about 118 000 particles): a load that begins to fill a GPU
+    "wide": ["domain.width_over_dL=48"],
 }
 # the bed only needs to be at rest enough that the blade meets a dense packing
 SETTLE = ["preparation.start=rest", "preparation.max_settle_time=0.8", "preparation.rest_kinetic_energy=1e-3"]
@@ -207,6 +213,8 @@ def summarize(rows):
 def _line(r):
     if r["engine"] == "bladeseg":
         what = f"bladeseg {r['arch']} {r['precision']} threads={r['threads']} [{r['effects']}]"
+        if r.get("scene"):
+            what += f" scene={r['scene']}"
     else:
         what = f"{r['engine']} {r['pair']} {r['config']}"
     return (f"{what}: {r['atoms']} particles, {r['steps']} steps, {r['loop_s']:.2f} s, "
@@ -218,7 +226,7 @@ def table(rows):
              "|---|---|---|---|---|"]
     for r in rows:
         if r["engine"] == "bladeseg":
-            cfg = f"{r['arch']}, {r['precision']}, {r['threads']} thread(s)"
+            cfg = f"{r['arch']}, {r['precision']}" + (f", {r['threads']} thread(s)" if r["arch"] == "cpu" else "")
             if "friction=off" in r["effects"]:
                 cfg += ", friction+rotation off"
             name = "bladeseg"

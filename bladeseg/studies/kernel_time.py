@@ -21,16 +21,19 @@ REBUILD_KERNELS = ("sort_by_cell", "gather_permuted", "scatter_permuted", "build
 PHASES = ("pair forces", "integration + gather", "step, serial parts", "rebuild", "other kernels", "host")
 
 
-def phase_of(name: str, step_loops: list) -> str:
+def step_loops(names) -> list:
+    """The step kernel's parallel tasks among profiler record names, in task order."""
+    loops = {n for n in names if n.split("_c")[0] == "step" and n.endswith("range_for")}
+    return sorted(loops, key=lambda n: int(n.split("_kernel_")[1].split("_")[0]))
+
+
+def phase_of(name: str, loops: list) -> str:
     """The phase of a profiler record ``name`` (``<kernel>_c<id>_<n>_kernel_<task>_<type>``);
-    ``step_loops``: the step kernel's parallel tasks in order, filled as they are met."""
+    ``loops``: :func:`step_loops` of all the records (the first is the pair forces)."""
     kernel = name.split("_c")[0]
     if kernel == "step":
-        if name.endswith("range_for"):
-            if name not in step_loops:
-                step_loops.append(name)
-            step_loops.sort(key=lambda n: int(n.split("_kernel_")[1].split("_")[0]))
-            return "pair forces" if step_loops.index(name) == 0 else "integration + gather"
+        if name in loops:
+            return "pair forces" if loops.index(name) == 0 else "integration + gather"
         return "step, serial parts"
     return "rebuild" if kernel in REBUILD_KERNELS else "other kernels"
 
@@ -89,7 +92,7 @@ def profile_engine(engine, steps: int) -> dict:
     prof = ti.profiler.kernel_profiler.get_default_kernel_profiler()
     prof._update_records()
     seconds = dict.fromkeys(PHASES, 0.0)
-    loops: list = []
+    loops = step_loops(rec.name for rec in prof._traced_records)
     for rec in prof._traced_records:
         seconds[phase_of(rec.name, loops)] += rec.kernel_time / 1e3
     seconds["host"] = max(0.0, wall - sum(seconds.values()))

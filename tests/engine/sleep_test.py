@@ -237,7 +237,7 @@ print(json.dumps({"digest": digest, "awake": e.awake_count(), "free": e.n_free})
 """
 
 
-@pytest.mark.slow
+@pytest.mark.long  # CI: tests/sim/determinism_test.py checks the engine's thread independence
 def test_sleeping_is_deterministic_with_any_thread_count(tmp_path):
     here = str(Path(__file__).resolve().parent)
     out = []

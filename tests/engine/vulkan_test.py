@@ -27,9 +27,9 @@ STEPS = 1000
 # pile instead a one-ulp difference flips a stick-slip decision within tens of steps
 # the cases closest to the GPU path's own code: many pairs in one large grid
 # (the phase scan: 95 697 cells, the case a skipped serial loop broke),
-# momentum with rebuilds, ownership changes across the periodic boundary,
-# torques, and the kinematic path; ``bladeseg validate --arch vulkan`` runs all
-CASES = ("impact-phases", "momentum", "periodic-history", "angular-momentum", "blade-kinematics")
+# momentum with rebuilds, and ownership changes across the periodic boundary
+# (the gas below has torques); ``bladeseg validate --arch vulkan`` runs all
+CASES = ("impact-phases", "momentum", "periodic-history")
 
 SCRIPT = """
 import json, sys

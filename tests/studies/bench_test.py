@@ -18,7 +18,7 @@ QUICK = ["bed.depth_over_dL=2", "domain.width_over_dL=2.6", "domain.length_over_
 def test_bench_quick_mode(tmp_path, monkeypatch):
     monkeypatch.setenv("BLADESEG_CACHE", str(tmp_path))
     cmd = [sys.executable, "-m", "bladeseg", "bench", "engine", "--scene", "small", "--steps", "50", "--repeats", "2",
-           "--precision", "f64", "--threads", "1", "--json"]
+           "--precision", "f64", "--threads", "1", "--json", "--profile"]
     for kv in QUICK:
         cmd += ["--set", kv]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
@@ -40,3 +40,23 @@ def test_bench_quick_mode(tmp_path, monkeypatch):
         assert r["atom_steps_per_s"] == pytest.approx((rates[0] + rates[1]) / 2, rel=1e-12)
         assert (r["min_atom_steps_per_s"], r["max_atom_steps_per_s"]) == (rates[0], rates[-1])
         assert all(x["rebuilds"] >= 0 and x["contacts"] > 0 for x in same)
+    # --profile: one profiled run of the configuration with every effect on
+    (prof,) = result["profiles"]
+    p = prof["profile"]
+    assert "friction=on" in prof["effects"] and p["steps"] == 50
+    assert p["seconds"]["pair forces"] > 0 and p["seconds"]["integration + gather"] > 0
+    assert sum(p["seconds"].values()) == pytest.approx(p["profiled_wall_s"], rel=1e-9)
+    assert p["bytes_per_particle_step"] > 100 and p["copy_bandwidth_GB_s"] > 0
+
+
+def test_profile_phases_from_record_names():
+    """Taichi names a kernel's tasks <kernel>_c<n>_<m>_kernel_<task>_<kind>: the step's
+    first parallel loop is the pair forces, its second the integration."""
+    from bladeseg.studies.kernel_time import phase_of, step_loops
+    names = ["step_c108_0_kernel_3_range_for", "step_c108_0_kernel_1_range_for", "step_c108_0_kernel_0_serial",
+             "build_rows_c88_0_kernel_1_range_for", "count_contacts_c60_0_kernel_0_range_for",
+             "step_c108_0_kernel_11_range_for"]
+    loops = step_loops(names)
+    got = [phase_of(n, loops) for n in names]
+    assert got == ["integration + gather", "pair forces", "step, serial parts", "rebuild", "other kernels",
+                   "integration + gather"]
