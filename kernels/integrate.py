@@ -121,12 +121,13 @@ def place_kinematic(s: ti.template(), t: ti.f64):
 
 
 @ti.func
-def kinetic_energy_of(i, s: ti.template()):
-    """Translational + rotational kinetic energy of particle i [J, f64]; zero for kinematic ones."""
-    e = ti.cast(0.0, ti.f64)
+def add_kinetic_energy(e, i, s: ti.template()):
+    """``e`` plus particle i's translational, then rotational kinetic energy [J, f64]
+    (two additions, in that order: the serial sum's bits); kinematic particles add nothing."""
     if s.kind[i] < FIRST_KINEMATIC:
         v = ti.cast(s.velocity[i], ti.f64)
-        e = 0.5 * ti.cast(s.mass[i], ti.f64) * v.norm_sqr()
+        m = ti.cast(s.mass[i], ti.f64)
+        e += 0.5 * m * v.norm_sqr()
         if ti.static(s.rotation):
             w = ti.cast(s.angular_velocity[i], ti.f64)
             e += 0.5 * w.norm_sqr() / ti.cast(s.inv_inertia[i], ti.f64)
@@ -141,13 +142,7 @@ def kinetic_energy(s: ti.template()) -> ti.f64:
     e = ti.cast(0.0, ti.f64)
     ti.loop_config(serialize=True)
     for i in range(s.n):
-        if s.kind[i] < FIRST_KINEMATIC:
-            v = ti.cast(s.velocity[i], ti.f64)
-            m = ti.cast(s.mass[i], ti.f64)
-            e += 0.5 * m * v.norm_sqr()
-            if ti.static(s.rotation):
-                w = ti.cast(s.angular_velocity[i], ti.f64)
-                e += 0.5 * w.norm_sqr() / ti.cast(s.inv_inertia[i], ti.f64)
+        e = add_kinetic_energy(e, i, s)
     return e
 
 
@@ -161,7 +156,7 @@ def kinetic_energy_blocked(s: ti.template()) -> ti.f64:
     for b in range(s.energy_block.shape[0]):
         e = ti.cast(0.0, ti.f64)
         for i in range(b * s.energy_block_size, ti.min((b + 1) * s.energy_block_size, s.n)):
-            e += kinetic_energy_of(i, s)
+            e = add_kinetic_energy(e, i, s)
         s.energy_block[b] = e
     total = ti.cast(0.0, ti.f64)
     ti.loop_config(serialize=True)

@@ -52,8 +52,7 @@ def copy_bandwidth(megabytes: int = 256, repeats: int = 5) -> float:
 
 def _bytes(f) -> int:
     from taichi.lang.util import to_numpy_type
-    n = getattr(f, "n", 1) if hasattr(f, "n") else 1
-    return int(np.dtype(to_numpy_type(f.dtype)).itemsize * n)
+    return int(np.dtype(to_numpy_type(f.dtype)).itemsize * getattr(f, "n", 1))
 
 
 def streamed_bytes_per_step(engine) -> float:
@@ -102,7 +101,7 @@ def profile_engine(engine, steps: int) -> dict:
                 share={k: v / wall for k, v in seconds.items()},
                 bytes_per_particle_step=streamed / engine.n, copy_bandwidth_GB_s=bandwidth / 1e9,
                 roofline_s=streamed * steps / bandwidth,
-                mean_row=float(engine.rows.count.to_numpy()[:engine.n].mean()))
+                mean_row=float(engine.rows.count.to_numpy().mean()))
 
 
 def profile_table(rec: dict) -> str:

@@ -45,7 +45,10 @@ def test_bench_quick_mode(tmp_path, monkeypatch):
     p = prof["profile"]
     assert "friction=on" in prof["effects"] and p["steps"] == 50
     assert p["seconds"]["pair forces"] > 0 and p["seconds"]["integration + gather"] > 0
-    assert sum(p["seconds"].values()) == pytest.approx(p["profiled_wall_s"], rel=1e-9)
+    # kernels run one after another: their profiled times fit in the wall time around them
+    kernel_s = sum(v for k, v in p["seconds"].items() if k != "host")
+    assert 0 < kernel_s <= p["profiled_wall_s"]
+    assert p["seconds"]["host"] == pytest.approx(p["profiled_wall_s"] - kernel_s, rel=1e-9, abs=1e-12)
     assert p["bytes_per_particle_step"] > 100 and p["copy_bandwidth_GB_s"] > 0
 
 
