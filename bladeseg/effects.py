@@ -25,6 +25,9 @@ class Effects:
     # Particles at rest sleep: not integrated, their mutual contacts not
     # evaluated (bladeseg.sleep); the engine then needs SleepParams.
     sleep: bool = False
+    # The blade revolves about a vertical axis (the annulus) instead of
+    # translating; the engine then needs its BladeAxis.
+    revolving: bool = False
 
     @classmethod
     def names(cls):

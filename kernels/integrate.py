@@ -2,8 +2,9 @@
 
 Velocities first from the forces, then positions from the new velocities.
 Kinematic particles (wall, blade) are placed from the step count,
-``anchor + velocity * t``, never by accumulating increments, so the blade's
-position carries no drift in any precision.
+``anchor + velocity * t`` (or, revolving, the anchor turned by ``omega t``),
+never by accumulating increments, so the blade's position carries no drift
+in any precision.
 
 The kernel returns a status word for the host, the bits of
 :class:`bladeseg.kernels.status.StepStatus`: ``NEEDS_REBUILD`` (some particle
@@ -50,11 +51,14 @@ def advance(i, s: ti.template(), nl: ti.template(), dt, t_next, g, half_skin_sq,
             p = integrate_free(i, p, s, nl, dt, g, sp)
         else:
             if ti.static(s.kinematic):
-                unwrapped = s.anchor[i] + s.prescribed_velocity[i] * t_next
-                p = wrap_periodic(unwrapped, s.box[None][0], s.box[None][2])
-                if ti.static(s.images):
-                    # the prescribed path is unwrapped already: its wraps since the anchor
-                    s.image[i] = wraps(unwrapped, p, s)
+                if ti.static(s.revolving):
+                    p = revolve(i, s, t_next)
+                else:
+                    unwrapped = s.anchor[i] + s.prescribed_velocity[i] * t_next
+                    p = wrap_periodic(unwrapped, s.box[None][0], s.box[None][2])
+                    if ti.static(s.images):
+                        # the prescribed path is unwrapped already: its wraps since the anchor
+                        s.image[i] = wraps(unwrapped, p, s)
             allowed = half_kin_skin_sq
         s.position[i] = p
         moved = minimum_image(p - nl.reference[i], s).norm_sqr()
@@ -64,6 +68,23 @@ def advance(i, s: ti.template(), nl: ti.template(), dt, t_next, g, half_skin_sq,
         if not valid:
             s.status[None] |= INVALID_STATE
             ti.atomic_min(s.bad_index[None], i)
+
+
+@ti.func
+def revolve(i, s: ti.template(), t):
+    """Kinematic sphere i at time t on its revolving path (the ``revolving``
+    effect): its anchor turned by ``omega t`` about the axis ``s.axis``,
+    ``omega = prescribed_velocity[1]`` (bladeseg/motion.py). Sets its
+    velocity ``omega x (p - c)`` for the contacts; returns the position. The
+    box is wider than the annulus, so nothing wraps."""
+    c = s.axis[None]
+    a = s.anchor[i] - c
+    w = s.prescribed_velocity[i][1]
+    phi = w * t
+    cs, sn = ti.cos(phi), ti.sin(phi)
+    d = ti.Vector([a[0] * cs - a[2] * sn, a[1], a[0] * sn + a[2] * cs])
+    s.velocity[i] = ti.cast(ti.Vector([-w * d[2], 0.0, w * d[0]]), s.real)
+    return c + d
 
 
 @ti.func
@@ -117,7 +138,11 @@ def step(s: ti.template(), nl: ti.template(), t_next: ti.f64, stale: ti.i32) -> 
 def place_kinematic(s: ti.template(), t: ti.f64):
     for i in range(s.n):
         if s.kind[i] >= FIRST_KINEMATIC:
-            s.position[i] = wrap_periodic(s.anchor[i] + s.prescribed_velocity[i] * t, s.box[None][0], s.box[None][2])
+            if ti.static(s.revolving):
+                s.position[i] = revolve(i, s, t)
+            else:
+                s.position[i] = wrap_periodic(s.anchor[i] + s.prescribed_velocity[i] * t,
+                                              s.box[None][0], s.box[None][2])
 
 
 @ti.func

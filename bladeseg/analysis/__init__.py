@@ -15,7 +15,7 @@ Every name is also available here, as ``bladeseg.analysis.<name>``.
 """
 from bladeseg.analysis.selection import as_positions, bed_mask, relative_to_blade, wrap_periodic
 from bladeseg.analysis.bed import (
-    FOUR_THIRDS_PI, SegregationResult, SettledBed, bulk_solid_fraction, concentration_profile,
+    FOUR_THIRDS_PI, SegregationResult, SettledBed, bulk_solid_fraction, concentration_profile, radial_concentration,
     measure_settled_bed, packing_fraction, segregation_index, settled_depth, solid_fraction_profile,
     sphere_volume, streamwise_layer_thickness)
 from bladeseg.analysis.surface import (
@@ -32,6 +32,7 @@ from bladeseg.analysis.flow import (
 __all__ = [
     "as_positions", "bed_mask", "relative_to_blade", "wrap_periodic",
     "FOUR_THIRDS_PI", "SegregationResult", "SettledBed", "bulk_solid_fraction", "concentration_profile",
+    "radial_concentration",
     "measure_settled_bed", "packing_fraction", "segregation_index", "settled_depth", "solid_fraction_profile",
     "sphere_volume", "streamwise_layer_thickness",
     "FIXED_AHEAD_FRACTION", "FIXED_BEHIND_FRACTION", "BladeRegion", "blade_frame_grid", "blade_frame_profile",

@@ -310,3 +310,27 @@ def streamwise_layer_thickness(position, radius, kind, y_wall_top, L_z, z_bin=8e
     return z_centres, thickness
 
 
+
+
+def radial_concentration(position, radius, kind, width, bin_width=4e-3, mask=None):
+    """Volume concentration of large particles across an annulus's channel,
+    in bins ``bin_width`` [m] wide from its inner wall (positions in channel
+    coordinates, :meth:`bladeseg.space.AnnulusChannel.to_channel`: ``x`` is
+    the distance from the inner wall). The slabs of :func:`concentration_profile`
+    turned on their side: each sphere's volume split exactly across the bins it
+    crosses. Returns ``(x_centres [m], c_large, solid_volume [m^3],
+    radial_index)``; ``radial_index = (x_L - x_S) / width``, the volume-weighted
+    mean distances of the large and small particles from the inner wall: > 0
+    when the large ones gather outwards."""
+    p = as_positions(position).copy()
+    p[:, 1] = p[:, 0]  # across the channel, measured like heights from x = 0
+    x_c, c_large, solid = concentration_profile(p, radius, kind, 0.0, bin_width, mask)
+    keep = bed_mask(kind, mask)
+    r = np.asarray(radius, dtype=np.float64)
+    kind = np.asarray(kind)
+    volume = r ** 3
+    means = []
+    for code in (K.LARGE, K.SMALL):
+        sel = keep & (kind == code)
+        means.append(float(np.sum(volume[sel] * p[sel, 0]) / np.sum(volume[sel])) if sel.any() else math.nan)
+    return x_c, c_large, solid, (means[0] - means[1]) / width

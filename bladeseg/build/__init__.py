@@ -18,11 +18,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from bladeseg import kinds as K
+from bladeseg.build import annulus as annulus_layout
 from bladeseg.build.bed import BedGrid, bed_grid, bed_particles
 from bladeseg.build.blade import BladeLayout, blade_layout
 from bladeseg.build.wall import WallLattice, wall_lattice
 from bladeseg.particles import ParticleArrays
-from bladeseg.space import Box
+from bladeseg.space import Box, wrap_periodic
 
 
 __all__ = [
@@ -31,7 +32,7 @@ __all__ = [
     "estimate_counts", "estimate_cost", "build_particles", "build_box", "settle_cache_key",
 ]
 
-BUILDER_VERSION = 2
+BUILDER_VERSION = 3
 """Bumped whenever the placement algorithm changes, so cached settled beds
 built by an older builder are not reused."""
 
@@ -61,7 +62,8 @@ def estimate_counts(scene) -> ParticleCounts:
     """Particle counts of :func:`build_particles` (exact, without building)."""
     return ParticleCounts(
         large=scene.n_large, small=scene.n_small,
-        wall=wall_lattice(scene).count if scene.has_wall else 0,
+        wall=(0 if not scene.has_wall else
+              annulus_layout.wall_count(scene) if scene.annulus.enabled else wall_lattice(scene).count),
         blade=blade_layout(scene).count if scene.has_blade else 0)
 
 
@@ -80,15 +82,26 @@ def build_particles(scene) -> ParticleArrays:
     ``wall_top``, ``blade_top``, ``blade_z0``, ``L_x``, ``L_z``, ``ly``), the
     lattice and grid layouts and the ``settle_cache_key``."""
     scene.validate()
-    parts = [bed_particles(scene)]
+    bed = bed_particles(scene)
+    ring = scene.annulus.enabled
+    if ring:
+        bed.position = annulus_layout.strip_to_annulus(scene, bed.position)
+    parts = [bed]
     lattice = wall_lattice(scene)
     layout = blade_layout(scene)
     if scene.has_wall:
-        pos = lattice.positions()
+        if ring:
+            channel = scene.channel
+            pos = np.concatenate([annulus_layout.bottom_rings(scene).positions(channel),
+                                  annulus_layout.side_walls(scene).positions(channel)])
+        else:
+            pos = lattice.positions()
         parts.append(ParticleArrays(pos, np.full(len(pos), 0.5 * lattice.diameter),
                                     np.full(len(pos), K.WALL, np.int32)))
     if scene.has_blade:
-        pos = layout.positions()
+        pos = annulus_layout.blade_positions(scene, layout) if ring else layout.positions()
+        if not ring and scene.blade.inclination != 0.0:  # a leaning blade may cross z = 0
+            pos[:, 2] = wrap_periodic(pos[:, 2], scene.L_z)
         parts.append(ParticleArrays(pos, np.full(len(pos), 0.5 * layout.diameter),
                                     np.full(len(pos), K.BLADE, np.int32)))
     particles = ParticleArrays.concatenate(parts)
@@ -107,11 +120,20 @@ def build_particles(scene) -> ParticleArrays:
         "grid_small_block": grid.small_block,
         "grid_top": grid.top, "settle_cache_key": settle_cache_key(scene),
     }
+    if ring:
+        ch = scene.channel
+        particles.meta.update(annulus_centre=[ch.cx, ch.cz], annulus_r_inner=ch.r_inner,
+                              annulus_r_outer=ch.r_outer)
     return particles
 
 
 def build_box(scene) -> Box:
-    """The simulation box: periodic ``L_x`` by ``L_z``, height ``Scene.ly``."""
+    """The simulation box: periodic ``L_x`` by ``L_z``, height ``Scene.ly``; for
+    the annulus a square around it whose periodic images never meet
+    (:func:`bladeseg.build.annulus.box_side`)."""
+    if scene.annulus.enabled:
+        side = annulus_layout.box_side(scene)
+        return Box(side, scene.ly, side)
     return Box(scene.L_x, scene.ly, scene.L_z)
 
 
@@ -122,7 +144,8 @@ def settle_cache_key(scene) -> str:
     Included: ``seed``; all of ``bed`` (with the effective polydispersity, 0 when
     that effect is off), ``domain``, ``wall`` and ``contact``; whether the blade
     exists and, if so, ``blade.height_ratio`` and ``blade.diameter`` (it stands
-    in the bed while it settles); ``dt`` and ``numerics.precision``; the
+    in the bed while it settles) and its inclination when not vertical;
+    ``annulus`` when enabled; ``dt`` and ``numerics.precision``; the
     ``effects`` gravity, friction, rotation and wall; the ``preparation`` fields
     of its start mode (``blade_start_time`` for "time"; ``rest_kinetic_energy``
     and ``max_settle_time`` for "rest"); and the builder's version.
@@ -141,6 +164,8 @@ def settle_cache_key(scene) -> str:
     blade = {"enabled": scene.has_blade}
     if scene.has_blade:
         blade.update(height_ratio=scene.blade.height_ratio, diameter=scene.blade.diameter)
+        if scene.blade.inclination != 0.0:  # absent when vertical: the keys of vertical blades stay as they were
+            blade["inclination"] = scene.blade.inclination
     shaping = {
         "builder_version": BUILDER_VERSION, "seed": scene.seed, "bed": bed,
         "domain": dataclasses.asdict(scene.domain), "wall": dataclasses.asdict(scene.wall),
@@ -148,5 +173,7 @@ def settle_cache_key(scene) -> str:
         "numerics": {"dt": scene.dt, "precision": scene.numerics.precision},
         "effects": effects, "preparation": preparation,
     }
+    if scene.annulus.enabled:  # absent for the slab: its keys stay as they were
+        shaping["annulus"] = dataclasses.asdict(scene.annulus)
     text = json.dumps(shaping, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode("utf-8")).hexdigest()

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bladeseg import kinds as K
+from bladeseg.build.blade import blade_layout
 from bladeseg.build.layout import fit_count, round_half_up
 from bladeseg.particles import ParticleArrays
 
@@ -16,6 +17,9 @@ GRID_GAP_FRACTION = 0.02
 """Clearance between neighbouring insertion-grid cells, as a fraction of the
 largest bed diameter. Small, so that two grid cells still fit across the
 narrowest legal width (2 x (d_max + skin)) whenever skin >= this gap."""
+MAX_CELL_GROWTH = 1.25
+"""Most a cell grows beyond the largest sphere's need to take a block of
+eight small spheres instead of one."""
 GRID_JITTER_FRACTION = 0.9
 """Each bed particle is jittered inside its cell by at most this fraction of
 its free space, so it never touches the cell faces (and so no neighbour)."""
@@ -27,7 +31,7 @@ class BedGrid:
     sizes ``sx, sy, sz`` [m] (each >= the largest bed diameter plus a small gap).
     Cells start at ``y0`` (just above the wall top) and, streamwise, at ``z0``
     (clear of the blade), spanning ``span_z``; ``nx * sx == L_x`` and, without a
-    blade, ``nz * sz == L_z``.
+    blade, ``nz * sz == Scene.insertion_length`` (``L_z``, or the annulus's inner circumference).
 
     Each cell holds either one large sphere or a ``small_block``-cubed block of
     small spheres (``small_block = 2``: a 2x2x2 block in the cell's octants,
@@ -71,19 +75,27 @@ def bed_grid(scene) -> BedGrid:
     """The insertion grid for the scene's bed particles."""
     gap = GRID_GAP_FRACTION * scene.d_max
     cell_min = scene.d_max + gap
+    # Cells a little wider than the largest sphere needs, when that lets a
+    # 2x2x2 block of small spheres in (size ratios just under 2, as in the
+    # annulus experiment): a grid about a third as tall to settle.
+    d_small_max = (1.0 + scene.polydispersity_effective) * scene.bed.d_small
+    block_cell = 2.0 * d_small_max * (1.0 + GRID_GAP_FRACTION)
+    if cell_min * (1.0 + 1e-9) < block_cell <= MAX_CELL_GROWTH * cell_min:
+        cell_min = block_cell
     if scene.has_blade:
-        # Cells begin a gap past the blade's downstream face (z = blade_z0 + d/2)
-        # and end a gap before its upstream face seen through the periodic boundary.
-        z0 = scene.blade_z0 + 0.5 * scene.blade.diameter + gap
-        span_z = scene.L_z - scene.blade.diameter - 2.0 * gap
+        # Cells begin a gap past the blade's downstream face (z = blade_z0 + d/2,
+        # plus its lean ahead when inclined) and end a gap before its upstream
+        # face (minus its lean behind) seen through the periodic boundary.
+        behind, ahead = blade_layout(scene).footprint()
+        z0 = scene.blade_z0 + 0.5 * scene.blade.diameter + gap + ahead
+        span_z = scene.insertion_length - scene.blade.diameter - 2.0 * gap - (ahead - behind)
     else:
-        z0, span_z = 0.0, scene.L_z
+        z0, span_z = 0.0, scene.insertion_length
     nx = fit_count(scene.L_x, cell_min)
     nz = fit_count(span_z, cell_min) if span_z > 0 else 1
     sx, sy, sz = scene.L_x / nx, cell_min, span_z / nz
     # A 2x2x2 block of small spheres per cell when the largest small sphere,
     # with a gap of the same relative size as the cells', fits in an octant.
-    d_small_max = (1.0 + scene.polydispersity_effective) * scene.bed.d_small
     octant = 0.5 * min(sx, sy, sz)
     block = 2 if d_small_max * (1.0 + GRID_GAP_FRACTION) <= octant * (1.0 + 1e-9) else 1
     n_large_cells = scene.n_large
@@ -176,6 +188,6 @@ def bed_particles(scene) -> ParticleArrays:
     centre = corner + (offset + 0.5) * sub
     free = 0.5 * (sub - diameter[:, None])  # per-axis room for the centre
     position = centre + GRID_JITTER_FRACTION * free * jitter_rng.uniform(-1.0, 1.0, (n_bed, 3))
-    position[:, 2] = np.mod(position[:, 2], scene.L_z)  # cells past the blade may wrap
+    position[:, 2] = np.mod(position[:, 2], scene.insertion_length)  # cells past the blade may wrap
     kind = np.where(is_large, K.LARGE, K.SMALL).astype(np.int32)
     return ParticleArrays(position, 0.5 * diameter, kind)

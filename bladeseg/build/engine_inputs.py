@@ -18,6 +18,7 @@ from typing import Optional
 
 from bladeseg.contact import ContactModel
 from bladeseg.effects import Effects
+from bladeseg.motion import BladeAxis
 from bladeseg.sleep import SleepParams
 
 
@@ -34,6 +35,7 @@ class EngineInputs:
     blade_speed: float                        # v_b [m/s] along +z, once the blade moves
     kinematic_speed: float                    # fastest kinematic sphere [m/s] (0 without a blade)
     sleep: Optional[SleepParams] = None       # with effects.sleep: when particles at rest sleep
+    blade_axis: Optional[BladeAxis] = None    # the annulus: the revolving blade's axis
 
     def engine_kwargs(self, blade_moving: bool = False) -> dict:
         """Keyword arguments of ``Engine(particles, box, contact, **kwargs)``;
@@ -43,7 +45,7 @@ class EngineInputs:
         return dict(dt=self.dt, effects=replace(self.effects, sleep=sleeping), density=self.density,
                     blade_velocity=(0.0, 0.0, self.blade_speed if blade_moving else 0.0),
                     gravity=self.gravity, skin=self.skin, kinematic_speed=self.kinematic_speed,
-                    sleep=self.sleep if sleeping else None)
+                    sleep=self.sleep if sleeping else None, blade_axis=self.blade_axis)
 
 
 def engine_inputs(scene) -> EngineInputs:
@@ -52,17 +54,24 @@ def engine_inputs(scene) -> EngineInputs:
     built, ``images`` when the run writes a trajectory), ``dt = t_c /
     numerics.tc_over_dt``, gravity ``(0, -g, 0)`` (0
     with the effect off), ``numerics.skin``, ``blade.speed``, and with
-    ``effects.sleep`` the ``[sleep]`` table in SI units (:func:`sleep_params`)."""
+    ``effects.sleep`` the ``[sleep]`` table in SI units (:func:`sleep_params`);
+    in the annulus the blade revolves (``revolving``) about its axis at
+    ``blade.speed`` at mid-channel."""
     c, e = scene.contact, scene.effects
     contact = ContactModel(c.contact_time, c.restitution, c.friction, c.normal_clamp, c.kinematic_mass)
+    revolving = scene.annulus.enabled and scene.has_blade
     effects = Effects(gravity=e.gravity, friction=e.friction, rotation=e.rotation,
                       kinematic=scene.has_wall or scene.has_blade, images=scene.run.dump_every > 0,
-                      sleep=e.sleep)
+                      sleep=e.sleep, revolving=revolving)
+    axis, fastest = None, scene.blade.speed if scene.has_blade else 0.0
+    if revolving:  # blade.speed holds at mid-channel; its outer end is the fastest
+        ch = scene.channel
+        axis = BladeAxis(ch.cx, ch.cz, ch.r_mid)
+        fastest = scene.blade.speed * ch.r_outer / ch.r_mid
     return EngineInputs(contact=contact, effects=effects, dt=scene.dt, density=scene.bed.density,
                         gravity=(0.0, -scene.gravity, 0.0), skin=scene.numerics.skin,
-                        blade_speed=scene.blade.speed,
-                        kinematic_speed=scene.blade.speed if scene.has_blade else 0.0,
-                        sleep=sleep_params(scene) if e.sleep else None)
+                        blade_speed=scene.blade.speed, kinematic_speed=fastest,
+                        sleep=sleep_params(scene) if e.sleep else None, blade_axis=axis)
 
 
 def sleep_params(scene) -> SleepParams:

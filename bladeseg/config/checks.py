@@ -9,6 +9,7 @@ import math
 import typing
 
 from bladeseg.build import bed_grid, blade_layout, estimate_counts, wall_lattice
+from bladeseg.config.checks_geometry import annulus_errors, inclination_errors
 from bladeseg.config.params import declared_fields, type_error, value_error
 from bladeseg.config.resources import resource_errors
 from bladeseg.config.sections import SECTIONS
@@ -87,7 +88,8 @@ def consistency_errors(scene) -> tuple[list[str], list[str]]:
                 f"would sit inside the wall layer. Use blade.height_ratio <= "
                 f"{scene.h / scene.blade.diameter:.3g}")
 
-    if scene.L_x < scene.min_width * (1.0 - REL_TOL):
+    ring = scene.annulus.enabled
+    if not ring and scene.L_x < scene.min_width * (1.0 - REL_TOL):
         errors.append(
             f"domain.width_over_dL = {scene.domain.width_over_dL:g} gives L_x = {scene.L_x * mm:.2f} mm, "
             f"narrower than the two neighbour cells the engine needs, 2 x (largest diameter "
@@ -102,14 +104,14 @@ def consistency_errors(scene) -> tuple[list[str], list[str]]:
         errors.append(
             f"domain.length_over_h = {scene.domain.length_over_h:g}: L_z = {scene.L_z * mm:.2f} mm leaves no "
             f"room beside the blade for one insertion cell ({bed_grid(scene).cell_min * mm:.2f} mm)")
-    elif scene.domain.length_over_h < MIN_LENGTH_OVER_H:
+    elif not ring and scene.domain.length_over_h < MIN_LENGTH_OVER_H:
         notes.append(
             f"domain.length_over_h = {scene.domain.length_over_h:g} is short: below L_z = "
             f"{MIN_LENGTH_OVER_H:g} h the disturbed zone ahead of the blade may meet the one behind it "
             f"through the periodic boundary (the study uses 9.5 h, and 6.5 h for the deepest bed)")
 
     d_min = scene.d_min
-    if scene.has_wall:
+    if scene.has_wall and not ring:  # the annulus's walls: checks_geometry
         lattice = wall_lattice(scene)
         if lattice.hole_radius >= 0.5 * d_min:
             errors.append(
@@ -126,6 +128,7 @@ def consistency_errors(scene) -> tuple[list[str], list[str]]:
                 f"{0.5 * d_min * mm:.2f} mm; use a smaller blade.diameter")
 
     errors += record_errors(scene)
+    errors += inclination_errors(scene) + annulus_errors(scene)
     if 0 < scene.run.dump_every < scene.dt:
         errors.append(f"run.dump_every = {scene.run.dump_every:g} s is shorter than one step (dt = {scene.dt:.3g} s): "
                       f"a trajectory frame of every particle each step would fill the disk; use run.dump_every "
@@ -193,7 +196,8 @@ def species_errors(scene) -> list[str]:
 def record_errors(scene) -> list[str]:
     """The blade region and the tracer window fit in the periodic box (the
     streamwise distances are minimum images, within L_z/2 of the blade)."""
-    r, half = scene.record, 0.5 * scene.domain.length_over_h
+    length = scene.L_z / scene.h if scene.annulus.enabled else scene.domain.length_over_h
+    r, half = scene.record, 0.5 * length
     errors = []
     if r.region_behind + r.region_ahead >= 2 * half * (1.0 - REL_TOL):
         errors.append(f"record.region_behind + record.region_ahead = {r.region_behind + r.region_ahead:g} h "

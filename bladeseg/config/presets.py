@@ -1,5 +1,6 @@
-"""Named scenes: the study's twelve cases, the README's demo and a tiny scene
-for tests (:func:`preset`, :func:`list_presets`)."""
+"""Named scenes: the study's twelve cases, the README's demo, a tiny scene
+for tests, the study's annulus experiment, and small scenes of the annulus and
+the inclined blade (:func:`preset`, :func:`list_presets`)."""
 from __future__ import annotations
 
 import difflib
@@ -7,8 +8,8 @@ from typing import Callable
 
 from bladeseg.config.scene import Scene
 from bladeseg.config.sections import (
-    SPEC_TRACER_BANDS, BedSpec, BladeSpec, ContactSpec, DomainSpec, NumericsSpec, PreparationSpec, RecordSpec,
-    RunSpec)
+    SPEC_TRACER_BANDS, AnnulusSpec, BedSpec, BladeSpec, ContactSpec, DomainSpec, NumericsSpec, PreparationSpec, RecordSpec,
+    RunSpec, WallSpec)
 
 STUDY_CASES: dict[float, tuple[tuple[float, ...], float]] = {
     5.7: ((2.5, 5.0, 8.0, 10.0), 9.5),
@@ -107,6 +108,56 @@ def tiny() -> Scene:
                  run=RunSpec(passes=2, checkpoint_every_passes=1, checkpoint_every_minutes=0.0))
 
 
+ANNULUS_BLADE_HEIGHT = 7.2e-3
+"""The experiment's blade height [m]; its bed is about five times deeper."""
+
+
+def annulus_experiment() -> Scene:
+    """The study's experiment: an annulus of 19.5 and 29.1 cm, glass beads of 5.98 and 3.12 mm, a 7.2 mm blade.
+
+    From the experiment: the side walls' diameters 0.195 and 0.291 m, the
+    equal-volume mixture (c_L = 0.5) of 5.98 mm and 3.12 mm beads, the blade
+    7.2 mm high in a bed five times deeper (h = 36 mm, h/d_L = 6.02).
+    Chosen where the experiment gives no value: the blade's speed, 0.1 m/s at
+    mid-channel (the study's; ``blade.speed``); one size spread for both
+    species, p = 0.04 (the small beads' 3.12 +- 0.13 mm; the large beads'
+    +- 0.06 mm is 1 %); the study's contact model (t_c = 0.5 ms, epsilon = 0.8,
+    mu = 0.4, dt = t_c/50), wall and blade spheres. Ten passes (revolutions),
+    as the experiment's picture. About 79 000 spheres, 50 000 of them the
+    frozen walls, and 763 000 steps per revolution."""
+    d_large = 5.98e-3
+    return Scene(name="annulus-experiment",
+                 bed=BedSpec(depth_over_dL=5.0 * ANNULUS_BLADE_HEIGHT / d_large, d_large=d_large, d_small=3.12e-3,
+                             polydispersity=0.04),
+                 blade=BladeSpec(height_ratio=5.0),
+                 annulus=AnnulusSpec(enabled=True, inner_diameter=0.195, outer_diameter=0.291),
+                 run=RunSpec(passes=10))
+
+
+def annulus_tiny() -> Scene:
+    """A small annulus (5 and 9 cm) with the tiny scene's soft contacts, for tests and smoke runs; not for science.
+
+    The tiny scene's bed (h = 2 d_L, d_L = 8 mm, d_S = 4 mm), contacts
+    (t_c = 4 ms, dt = t_c/20) and blade (0.4 m/s at mid-channel), in a 2 cm
+    channel between side walls of 4 mm spheres: about 3000 spheres, 2800
+    steps per revolution."""
+    base = tiny()
+    return Scene(name="annulus-tiny", bed=base.bed, blade=base.blade, contact=base.contact,
+                 numerics=base.numerics, preparation=base.preparation, run=base.run,
+                 domain=base.domain, wall=WallSpec(diameter=4e-3),
+                 annulus=AnnulusSpec(enabled=True, inner_diameter=0.05, outer_diameter=0.09))
+
+
+def inclined_tiny(inclination: float) -> Callable[[], Scene]:
+    """The tiny scene with its blade leaning ``inclination`` degrees."""
+    def make() -> Scene:
+        return tiny().with_overrides({"name": make.__name__, "blade.inclination": inclination})
+    make.__name__ = f"tiny-incline{inclination:+g}"
+    make.__doc__ = (f"The tiny scene with the blade inclined {inclination:+g} deg from vertical "
+                    f"({'top leaning forward' if inclination > 0 else 'top leaning back'}); for tests and demos.")
+    return make
+
+
 PRESETS: dict[str, Callable[[], Scene]] = {}
 """Preset name -> function making the scene (its docstring describes it)."""
 for _depth, (_ratios, _length) in STUDY_CASES.items():
@@ -115,11 +166,16 @@ for _depth, (_ratios, _length) in STUDY_CASES.items():
         PRESETS[_make.__name__] = _make
 PRESETS["demo"] = demo
 PRESETS["tiny"] = tiny
+PRESETS["annulus-experiment"] = annulus_experiment
+PRESETS["annulus-tiny"] = annulus_tiny
+for _make in (inclined_tiny(30.0), inclined_tiny(-30.0)):
+    PRESETS[_make.__name__] = _make
 del _depth, _ratios, _length, _ratio, _make
 
 
 def list_presets() -> list[str]:
-    """Preset names: the study's twelve cases (by depth, then h/h_b), demo, tiny."""
+    """Preset names: the study's twelve cases (by depth, then h/h_b), demo, tiny, the
+    annulus experiment and a tiny annulus, the tiny scene with inclined blades."""
     return list(PRESETS)
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Iterable, Mapping, Union
 
 from bladeseg.build import bed_grid, estimate_cost, estimate_counts
+from bladeseg.build.annulus import annulus_channel
 from bladeseg.build.layout import round_half_up
 from bladeseg.config.checks import consistency_errors, error_text, field_errors
 from bladeseg.config.resources import duration, estimated_rate, memory_estimate
@@ -19,7 +20,7 @@ from bladeseg.config.tomlio import (overridden_dict, parse_toml, read_toml_file,
 from bladeseg.config.params import Check, param, section
 from bladeseg.errors import ConfigError, DamagedFileError
 from bladeseg.config.sections import (
-    GRAVITY, BedSpec, BladeSpec, ContactSpec, DomainSpec, EffectsSpec, NumericsSpec, PreparationSpec,
+    GRAVITY, AnnulusSpec, BedSpec, BladeSpec, ContactSpec, DomainSpec, EffectsSpec, NumericsSpec, PreparationSpec,
     RecordSpec, RunSpec, SleepSpec, WallSpec)
 
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]*$")
@@ -54,6 +55,7 @@ class Scene:
     run: RunSpec = section(RunSpec)
     record: RecordSpec = section(RecordSpec)
     sleep: SleepSpec = section(SleepSpec)
+    annulus: AnnulusSpec = section(AnnulusSpec)
 
     # ---- geometry [m] ----
     @property
@@ -68,13 +70,34 @@ class Scene:
 
     @property
     def L_x(self) -> float:
-        """Spanwise period [m]."""
+        """Spanwise period [m]; in the annulus, the channel's width."""
+        if self.annulus.enabled:
+            return 0.5 * (self.annulus.outer_diameter - self.annulus.inner_diameter)
         return self.domain.width_over_dL * self.bed.d_large
 
     @property
     def L_z(self) -> float:
-        """Streamwise period [m]; one blade pass travels this far."""
+        """Streamwise period [m]; one blade pass travels this far. In the
+        annulus, the mid-channel circumference (so ``phi L_x L_z h`` is the
+        annulus's bed volume and ``L_z / v_b`` one revolution)."""
+        if self.annulus.enabled:
+            return math.pi * 0.5 * (self.annulus.inner_diameter + self.annulus.outer_diameter)
         return self.domain.length_over_h * self.h
+
+    @property
+    def insertion_length(self) -> float:
+        """Streamwise length [m] of the insertion grid: ``L_z``; in the annulus
+        the inner wall's circumference, so that cells laid out along it and
+        mapped onto the annulus only widen outwards (:mod:`bladeseg.build.annulus`)."""
+        if self.annulus.enabled:
+            return math.pi * self.annulus.inner_diameter
+        return self.L_z
+
+    @property
+    def channel(self):
+        """The annulus's channel coordinates (:class:`bladeseg.space.AnnulusChannel`),
+        None for the periodic slab."""
+        return annulus_channel(self) if self.annulus.enabled else None
 
     @property
     def wall_top(self) -> float:

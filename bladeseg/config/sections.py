@@ -37,6 +37,8 @@ MIN_DENSITY, MAX_DENSITY = 10.0, 25000.0
 """Densities of solid grains [kg/m^3]: expanded polystyrene beads (about 15)
 to osmium (22 590), the densest element. Outside them a value is a unit
 mistake (g/cm^3 for kg/m^3); masses that small also underflow in f32."""
+MAX_INCLINATION = 70.0
+"""Largest blade inclination from vertical [deg] accepted."""
 MAX_FRICTION = 10.0
 """Largest Coulomb coefficient accepted: measured coefficients of dry grains
 are below about 1.5; beyond a few a contact never slides."""
@@ -102,12 +104,18 @@ class WallSpec:
 
 @dataclass(frozen=True)
 class BladeSpec:
-    """The kinematic blade: a one-sphere-thick vertical wall spanning the width."""
+    """The kinematic blade: a one-sphere-thick wall spanning the width, vertical or inclined."""
     height_ratio: float = param(2.5, "-", "h/h_b, bed depth over blade height",
                                 positive("a positive number (h/h_b > 1: the blade is submerged)"))
     speed: float = param(0.1, "m/s", "blade speed v_b along +z", positive("a positive speed in m/s"))
     diameter: float = param(2.2e-3, "m", "blade sphere diameter", positive(LENGTH))
     enabled: bool = param(True, "-", "build the blade (effects.blade must be on too)")
+    inclination: float = param(
+        0.0, "deg", "angle from vertical; > 0 leans the top forward (ahead, +z), < 0 backward",
+        Check(lambda v: abs(v) <= MAX_INCLINATION,
+              f"{{key}} must be within +-{MAX_INCLINATION:g} degrees of vertical, got {{value!r}}: further over, "
+              f"the blade lies along the wall rather than standing in the bed (its length would exceed "
+              f"{1 / math.cos(math.radians(MAX_INCLINATION)):.2g} times its height)"))
 
 
 @dataclass(frozen=True)
@@ -244,6 +252,20 @@ class SleepSpec:
     wake_behind: float = param(0.5, "h", "and this far behind it", at_least(0.0, "a non-negative multiple of h"))
 
 
+@dataclass(frozen=True)
+class AnnulusSpec:
+    """The experiment's geometry instead of the periodic slab (``enabled``): the
+    bed between two vertical cylinders of frozen spheres (``wall.diameter``, on
+    the rough bottom), the blade spanning the channel and revolving about the
+    axis at the angular speed that gives ``blade.speed`` at mid-channel; one
+    pass is one revolution. The channel's width takes the place of ``L_x`` and
+    its mid-channel circumference that of ``L_z`` (``domain.width_over_dL`` and
+    ``domain.length_over_h`` are then unused)."""
+    enabled: bool = param(False, "-", "annulus instead of the periodic slab")
+    inner_diameter: float = param(0.195, "m", "diameter of the inner side wall's face", positive(LENGTH))
+    outer_diameter: float = param(0.291, "m", "diameter of the outer side wall's face", positive(LENGTH))
+
+
 SPEC_TRACER_BANDS = ((0.877, 0.885), (0.614, 0.622), (0.177, 0.185))
 """The spec's tracer start bands, ``y0/h`` (section 3, Trajectories)."""
 
@@ -293,5 +315,6 @@ SECTIONS: dict[str, type] = {
     "bed": BedSpec, "domain": DomainSpec, "wall": WallSpec, "blade": BladeSpec,
     "contact": ContactSpec, "numerics": NumericsSpec, "effects": EffectsSpec,
     "preparation": PreparationSpec, "run": RunSpec, "record": RecordSpec, "sleep": SleepSpec,
+    "annulus": AnnulusSpec,
 }
 """Section name (TOML table) -> parameter group."""

@@ -17,6 +17,7 @@ from bladeseg import kinds as K
 from bladeseg import runtime
 from bladeseg.contact import ContactModel
 from bladeseg.effects import Effects
+import bladeseg.motion as kinematic
 import bladeseg.engine.pool as pool
 import bladeseg.engine.state_io as state_io
 from bladeseg.engine.fields import CellGrid, NeighborRows, ParticleState
@@ -51,7 +52,8 @@ class Engine:
     dt        : float            time step [s]; refused above t_c / 5
     effects   : Effects          physics compiled in
     density   : float            particle density [kg/m^3] (all kinds)
-    blade_velocity : 3-vector    prescribed velocity of kind BLADE [m/s]
+    blade_velocity : 3-vector    prescribed velocity of kind BLADE [m/s] (revolving: z is
+                                 its speed at ``blade_axis.r_ref``)
     gravity   : 3-vector         [m/s^2]
     skin      : float            Verlet skin [m]; default 0.15 x smallest free diameter
     kinematic_skin : float       skin on the kinematic side of free-kinematic pairs [m]; a
@@ -64,6 +66,7 @@ class Engine:
     sleep     : SleepParams      when particles at rest sleep; required with ``effects.sleep``
     parallel_rebuild : bool      sort and reverse lists without serial loops (default: on GPU
                                  backends only); the same bits either way
+    blade_axis : BladeAxis       the axis of a revolving blade; required with ``effects.revolving``
 
     Lists stay valid while every free particle has moved less than skin/2 and
     every kinematic one less than kinematic_skin/2 since the last rebuild:
@@ -78,7 +81,8 @@ class Engine:
                  blade_velocity=(0.0, 0.0, 0.1), gravity=(0.0, -9.8, 0.0), skin: float | None = None,
                  kinematic_skin: float | None = None, kinematic_speed: float | None = None,
                  neighbor_capacity: int | None = None, step: int = 0, state: dict | None = None,
-                 sleep: SleepParams | None = None, parallel_rebuild: bool | None = None):
+                 sleep: SleepParams | None = None, parallel_rebuild: bool | None = None,
+                 blade_axis: kinematic.BladeAxis | None = None):
         self.rt = runtime.ensure_init()
         # serial loops run on one GPU thread (and Vulkan skips long ones): GPU
         # backends sort in parallel, to the same bits (kernels/neighbor_parallel.py)
@@ -93,6 +97,10 @@ class Engine:
         self.density = float(density)
         self.gravity = np.asarray(gravity, dtype=np.float64).reshape(3)
         self.blade_velocity = np.asarray(blade_velocity, dtype=np.float64).reshape(3)
+        if self.effects.revolving != (blade_axis is not None) or (blade_axis is not None and sleep is not None):
+            raise ValueError("the revolving effect needs the blade's axis (blade_axis=...), only it takes "
+                             "one, and it does not combine with sleep")
+        self.blade_axis = blade_axis
         validate_inputs(self, particles, dt, skin)
         self.dt = float(dt) if dt is not None else self.contact.shortest_contact_time / 50.0
         free = ~particles.is_kinematic
@@ -169,6 +177,9 @@ class Engine:
             s.angular_velocity.from_numpy(w.astype(real))
             s.inv_inertia.from_numpy(np.where(kin, 0.0, 1.0 / (0.4 * mass * p.radius ** 2)).astype(real))
             s.torque.fill(0)
+        if s.revolving:
+            s.axis[None] = self.blade_axis.centre
+            kinematic.prescribe_blade(self)
         tables = self.contact.tables()
         for f, v in zip((s.kn_per_mass, s.gamma_n, s.mu), tables):
             f.from_numpy(v.astype(real))
@@ -273,26 +284,11 @@ class Engine:
             f"or a domain top too low")
 
     def set_blade_velocity(self, velocity):
-        """Prescribe a new blade velocity from now on; the blade continues from
+        """Prescribe a new blade velocity from now on (revolving: its speed at
+        the axis's reference radius, along ``z``); the blade continues from
         where it stands (its position stays a function of the step count)."""
-        s = self.state
         self.blade_velocity = np.asarray(velocity, dtype=np.float64).reshape(3)
-        kind = s.kind.to_numpy()
-        blade = kind == K.BLADE
-        v = s.velocity.to_numpy()
-        v[blade] = self.blade_velocity
-        s.velocity.from_numpy(v)
-        pv = s.prescribed_velocity.to_numpy()
-        pv[blade] = self.blade_velocity
-        s.prescribed_velocity.from_numpy(pv)
-        anchor = s.anchor.to_numpy()
-        pos = s.position.to_numpy()
-        if s.images:  # from the unwrapped position, so the blade's image flags continue their count
-            pos = pos + s.image.to_numpy() * np.array([self.box.lx, self.box.ly, self.box.lz])
-        anchor[blade] = pos[blade] - self.blade_velocity * self.time
-        s.anchor.from_numpy(anchor)
-        if s.sleep:
-            self.blade_path = blade_path(kind, anchor, pv)
+        kinematic.prescribe_blade(self)
 
     # ---------------------------------------------------------------- checkpoints
     def state_dict(self) -> dict:

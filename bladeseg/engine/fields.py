@@ -39,6 +39,7 @@ class ParticleState:
         self.rotation = effects.rotation
         self.gravity = effects.gravity
         self.kinematic = effects.kinematic
+        self.revolving = effects.revolving
         self.clamp = bool(contact.normal_clamp)
         self.kinematic_infinite = contact.kinematic_mass == "infinite"
         self.lx, self.ly, self.lz = float(box.lx), float(box.ly), float(box.lz)
@@ -53,7 +54,8 @@ class ParticleState:
         self.inv_mass = ti.field(real)
         self.kind = ti.field(ti.i32)
         self.tag = ti.field(ti.i32)
-        # kinematic motion x = anchor + prescribed_velocity * t, in f64 whatever the
+        # kinematic motion x = anchor + prescribed_velocity * t (revolving: the anchor
+        # turned by omega t, omega in prescribed_velocity[1]), in f64 whatever the
         # precision, so the blade's position is exact to round-off of f64
         self.anchor = ti.field(vec64)
         self.prescribed_velocity = ti.field(vec64)
@@ -108,6 +110,11 @@ class ParticleState:
         if self.sleep:
             self.sleep_args = ti.Vector.field(6, ti.f64)
             fb.place(self.sleep_args)
+        if self.revolving:
+            # the revolving blade's axis (cx, 0, cz) [m]; its angular speed is in
+            # prescribed_velocity (bladeseg.motion)
+            self.axis = ti.Vector.field(3, ti.f64)
+            fb.place(self.axis)
         # partial sums of the kinetic energy on GPU backends (kernels/integrate.py)
         self.energy_block_size = max(1, math.isqrt(self.n - 1) + 1)
         self.energy_block = ti.field(ti.f64)

@@ -47,9 +47,10 @@ from bladeseg.errors import RunError
 from bladeseg.io.atomic import atomic_savez, atomic_text, remove_temporaries
 
 __all__ = ["FLOW_DIR", "SCALARS", "VELOCITY_FIELD", "MEAN_SPEED", "DISPLACEMENT", "BUMP_NPZ", "BUMP_CSV",
-           "LAYER_NPZ", "LAYER_CSV", "AWAKE", "AWAKE_COLUMNS", "MEAN_SPEED_COLUMNS", "DISPLACEMENT_COLUMNS", "BUMP_COLUMNS",
-           "LAYER_COLUMNS", "trajectory_name", "trajectory_pass", "flow_dir", "write_npz", "write_csv",
-           "read_csv_rows", "load_npz", "is_flow_file", "clear_flow", "read_velocity_field", "read_trajectories", "read_bump", "read_layer",
+           "LAYER_NPZ", "LAYER_CSV", "RADIAL_NPZ", "RADIAL_CSV", "RADIAL_COLUMNS", "read_radial", "AWAKE",
+           "AWAKE_COLUMNS", "MEAN_SPEED_COLUMNS", "DISPLACEMENT_COLUMNS", "BUMP_COLUMNS", "LAYER_COLUMNS",
+           "trajectory_name", "trajectory_pass", "flow_dir", "write_npz", "write_csv", "read_csv_rows", "load_npz",
+           "is_flow_file", "clear_flow", "read_velocity_field", "read_trajectories", "read_bump", "read_layer",
            "read_mean_speed", "read_displacement", "read_awake"]
 
 FLOW_DIR = "flow"
@@ -62,6 +63,7 @@ MEAN_SPEED = "mean_speed.csv"
 DISPLACEMENT = "displacement.csv"
 BUMP_NPZ, BUMP_CSV = "bump.npz", "bump.csv"
 LAYER_NPZ, LAYER_CSV = "layer.npz", "layer.csv"
+RADIAL_NPZ, RADIAL_CSV = "radial.npz", "radial.csv"
 AWAKE = "awake.csv"
 
 MEAN_SPEED_COLUMNS = ("pass", "mean_speed_over_vb", "z_rel_min", "z_rel_max", "samples")
@@ -69,6 +71,7 @@ DISPLACEMENT_COLUMNS = ("pass", "species", "band", "band_lo", "band_hi", "n_trac
                         "std_dy_over_hb")
 BUMP_COLUMNS = ("pass", "bump_height", "bump_z_rel", "level")
 LAYER_COLUMNS = ("pass", "mean_thickness", "wavelength", "amplitude")
+RADIAL_COLUMNS = ("pass", "radial_index")
 AWAKE_COLUMNS = ("pass", "awake_fraction_mean", "awake_fraction_min", "awake_fraction_max", "samples")
 INT_COLUMNS = frozenset({"pass", "samples", "species", "band", "n_tracers"})
 
@@ -147,7 +150,8 @@ def read_csv_rows(path: Union[str, Path]) -> list:
 def is_flow_file(name: str) -> bool:
     """Whether ``name`` is one of the files the flow recorders write (their names only:
     files of other origin in ``flow/`` are never removed)."""
-    return name in (VELOCITY_FIELD, MEAN_SPEED, DISPLACEMENT, BUMP_NPZ, BUMP_CSV, LAYER_NPZ, LAYER_CSV, AWAKE) or \
+    return name in (VELOCITY_FIELD, MEAN_SPEED, DISPLACEMENT, BUMP_NPZ, BUMP_CSV, LAYER_NPZ, LAYER_CSV,
+                    RADIAL_NPZ, RADIAL_CSV, AWAKE) or \
         trajectory_pass(name) is not None
 
 
@@ -236,3 +240,10 @@ def read_layer(run_dir) -> Optional[dict]:
     ``wavelength``, ``amplitude`` per pass), or None when absent."""
     d = flow_dir(run_dir)
     return _with_table(load_npz(d / LAYER_NPZ), _columns(d / LAYER_CSV, LAYER_COLUMNS))
+
+
+def read_radial(run_dir) -> Optional[dict]:
+    """``flow/radial.npz`` (the annulus: ``c_large`` across the channel per
+    record) with ``flow/radial.csv``'s ``radial_index`` per pass, or None when absent."""
+    d = flow_dir(run_dir)
+    return _with_table(load_npz(d / RADIAL_NPZ), _columns(d / RADIAL_CSV, RADIAL_COLUMNS))

@@ -23,18 +23,20 @@ the blade above the level), the value ``flow/bump.csv`` gives too.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
 from bladeseg import analysis as A
 from bladeseg import kinds as K
+from bladeseg.build import blade_layout
 from bladeseg.io.metrics import check_row
 from bladeseg.io.profiles import ProfileSeries
 from bladeseg.sim.writer import PassRecord
 from bladeseg.space import wrap_periodic
 
-__all__ = ["CONCENTRATION_BIN", "DEPTH_TOLERANCE", "blade_z_of", "run_window", "blade_region", "region_rule",
+__all__ = ["CONCENTRATION_BIN", "DEPTH_TOLERANCE", "observed", "blade_z_of", "run_window", "blade_region", "region_rule",
            "measure_record", "settled_bed_report", "profile_series"]
 
 CONCENTRATION_BIN = 4e-3
@@ -43,8 +45,20 @@ DEPTH_TOLERANCE = 0.05
 """Relative difference between measured and target depth above which a run warns."""
 
 
+def observed(scene, particles):
+    """``particles`` as every measurement sees them: unchanged in the slab; in
+    the annulus unrolled into channel coordinates
+    (:meth:`bladeseg.space.AnnulusChannel.to_channel`), so the slab's
+    measurements (Y_CM, profiles, the bump, the flow recorders) apply as they are."""
+    channel = scene.channel
+    if channel is None:
+        return particles
+    position, velocity = channel.to_channel(particles.position, particles.velocity)
+    return dataclasses.replace(particles, position=position, velocity=velocity)
+
+
 def blade_z_of(particles, L_z) -> float:
-    """Streamwise centre of the blade [m] in ``[0, L_z)`` (NaN without a blade)."""
+    """Streamwise centre of the blade's top row [m] in ``[0, L_z)`` (NaN without a blade)."""
     blade = particles.kind == K.BLADE
     if not blade.any():
         return math.nan
@@ -66,7 +80,9 @@ def run_window(scene, blade_z):
     if not scene.has_blade:
         return None
     r = scene.record
-    return A.blade_window(blade_z, scene.L_z, r.region_behind * scene.h, r.region_ahead * scene.h)
+    # an inclined blade's foot reaches behind or ahead of its top row (blade_z)
+    behind, ahead = blade_layout(scene).footprint_from_top()
+    return A.blade_window(blade_z, scene.L_z, r.region_behind * scene.h - behind, r.region_ahead * scene.h + ahead)
 
 
 def blade_region(scene, particles, blade_z):
@@ -106,7 +122,7 @@ def settled_bed_report(scene, engine) -> dict:
     run's blade window (:func:`run_window`): ``measured_depth``, ``target_depth``,
     ``depth_relative_error``, ``packing_fraction``."""
     sc = scene
-    p = engine.particles()
+    p = observed(sc, engine.particles())
     blade_z = blade_z_of(p, sc.L_z)
     bed = A.measure_settled_bed(p.position, p.radius, p.kind, sc.wall_top, sc.L_x, sc.L_z,
                                 exclude=run_window(sc, blade_z))
@@ -118,7 +134,8 @@ def measure_record(scene, engine, pass_number: int, blade_start_step: int, wall_
                    steps: int) -> PassRecord:
     """Measure the engine's state as the record of ``pass_number``."""
     sc, e = scene, engine
-    p = e.particles()
+    state = e.particles()
+    p = observed(sc, state)
     blade_z = blade_z_of(p, sc.L_z)
     region, detected, z_c, height = blade_region(sc, p, blade_z)
     mask = region.outside(p.position) if region is not None else None
@@ -160,4 +177,4 @@ def measure_record(scene, engine, pass_number: int, blade_start_step: int, wall_
     profile = {"pass": pass_number, "c_large": c_pad, "solid_volume": s_pad, "surface_height": height,
                "z_centres": z_c, "blade_z": blade_z, "region_z_min": row["region_z_min"],
                "region_z_max": row["region_z_max"]}
-    return PassRecord(pass_number, p, row, profile)
+    return PassRecord(pass_number, state, row, profile)

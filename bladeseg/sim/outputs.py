@@ -35,7 +35,7 @@ from bladeseg.sim.measure import profile_series
 from bladeseg.sim.recorders import MeanSpeedRecorder, SampleCache, VelocityFieldRecorder
 from bladeseg.sim.recorders_awake import AwakeRecorder
 from bladeseg.sim.recorders_tracers import DisplacementRecorder, TrajectoryRecorder
-from bladeseg.sim.recorders_series import BumpRecorder, LayerRecorder
+from bladeseg.sim.recorders_series import BumpRecorder, LayerRecorder, RadialRecorder
 from bladeseg.sim.rundir import is_snapshot_file
 from bladeseg.sim.trajectory_writer import TrajectoryWriter
 from bladeseg.sim.triggers import (AtPasses, Any, EveryPasses, EverySimSeconds, EveryWallMinutes, FinalPass,
@@ -227,17 +227,19 @@ class CheckpointWriter(Writer):
 
 def flow_recorders(scene) -> list:
     """The flow recorders the scene's ``[record]`` table switches on
-    (:mod:`bladeseg.sim.recorders`), and the awake fractions with
-    ``effects.sleep``; none without a blade."""
+    (:mod:`bladeseg.sim.recorders`), the awake fractions with
+    ``effects.sleep``, and in the annulus the radial profile; none without a blade."""
     rec = scene.record
     if not scene.has_blade:
         return []
-    cache = SampleCache()
+    cache = SampleCache(scene)
     out = []
     if rec.bump:
         out.append(BumpRecorder(scene))
     if rec.layer_passes:
         out.append(LayerRecorder(scene, rec.layer_passes))
+    if scene.annulus.enabled:
+        out.append(RadialRecorder(scene))
     if rec.mean_speed:
         out.append(MeanSpeedRecorder(scene, cache=cache))
     if rec.displacement:

@@ -39,7 +39,7 @@ import numpy as np
 
 from bladeseg import analysis as A
 from bladeseg.io import flow as F
-from bladeseg.sim.measure import blade_z_of
+from bladeseg.sim.measure import blade_z_of, observed
 from bladeseg.sim.triggers import Trigger
 from bladeseg.sim.writer import Writer
 
@@ -113,16 +113,20 @@ class PassSampling(Trigger):
 
 
 class SampleCache:
-    """One copy of the engine's particles per step, shared by the recorders."""
+    """One copy of the engine's particles per step, as measurements see them
+    (:func:`bladeseg.sim.measure.observed`), shared by the recorders."""
 
-    def __init__(self):
+    def __init__(self, scene):
+        self.scene = scene
         self.step, self.particles = None, None
 
     def get(self, run, moment, record):
         if record is not None:
-            return record.particles
+            if self.step != ("record", moment.step):
+                self.step, self.particles = ("record", moment.step), observed(self.scene, record.particles)
+            return self.particles
         if self.step != moment.step:
-            self.step, self.particles = moment.step, run.engine.particles()
+            self.step, self.particles = moment.step, observed(self.scene, run.engine.particles())
         return self.particles
 
 
@@ -143,7 +147,7 @@ class PassRecorder(Writer):
     def __init__(self, scene, passes, every_steps, cache: Optional[SampleCache] = None):
         super().__init__(PassSampling(passes, every_steps))
         self.scene = scene
-        self.cache = cache or SampleCache()
+        self.cache = cache or SampleCache(scene)
         self.current: Optional[int] = None  # the pass being sampled
 
     def attach(self, run):

@@ -12,12 +12,12 @@ import numpy as np
 
 from bladeseg import analysis as A
 from bladeseg.io import flow as F
-from bladeseg.sim.measure import run_window
+from bladeseg.sim.measure import observed, run_window
 from bladeseg.sim.recorders import flow_scalars
 from bladeseg.sim.triggers import AtPasses, EveryPasses
 from bladeseg.sim.writer import Writer
 
-__all__ = ["BumpRecorder", "LayerRecorder"]
+__all__ = ["BumpRecorder", "LayerRecorder", "RadialRecorder", "RADIAL_BIN"]
 
 
 class _SeriesRecorder(Writer):
@@ -128,7 +128,8 @@ class LayerRecorder(_SeriesRecorder):
         return np.ones(len(self.z), dtype=bool) if window is None else ~window.contains(self.z)
 
     def measure(self, run, record):
-        sc, p = self.scene, record.particles
+        sc = self.scene
+        p = observed(sc, record.particles)
         _, thickness = A.streamwise_layer_thickness(p.position, p.radius, p.kind, sc.wall_top, sc.L_z,
                                                     z_bin=sc.L_z / len(self.z), bin_height=sc.bed.d_small)
         keep = self.outside_window(record.row["blade_z"])
@@ -136,3 +137,38 @@ class LayerRecorder(_SeriesRecorder):
         return {"thickness": thickness, "blade_z": record.row["blade_z"],
                 "mean_thickness": float(np.mean(thickness[keep])),
                 "wavelength": wavelength if math.isfinite(wavelength) else float("nan"), "amplitude": amplitude}
+
+
+RADIAL_BIN = 4e-3
+"""Width of the bins across the annulus's channel [m] (the study's 4 mm slabs)."""
+
+
+class RadialRecorder(_SeriesRecorder):
+    """The annulus only: the concentration of large particles across the
+    channel at every record, outside the run's blade window
+    (:func:`bladeseg.analysis.radial_concentration` in ``RADIAL_BIN`` bins from
+    the inner wall), and the radial index ``(x_L - x_S) / width``: > 0 when the
+    large particles gather outwards. The annulus may segregate radially too;
+    this measures it."""
+    name = "radial"
+    NPZ, CSV, COLUMNS = F.RADIAL_NPZ, F.RADIAL_CSV, F.RADIAL_COLUMNS
+    PER_RECORD = ("c_large",)
+
+    def __init__(self, scene, trigger=None):
+        super().__init__(scene, trigger or EveryPasses(1))
+        self.n_bins = int(math.ceil(scene.L_x / RADIAL_BIN))
+        self.x = (np.arange(self.n_bins) + 0.5) * RADIAL_BIN
+
+    def fixed(self):
+        return {"x_centres": self.x}
+
+    def measure(self, run, record):
+        sc = self.scene
+        p = observed(sc, record.particles)
+        window = run_window(sc, record.row["blade_z"])
+        mask = None if window is None else window.outside(p.position)
+        _, c, _, index = A.radial_concentration(p.position, p.radius, p.kind, sc.L_x, RADIAL_BIN, mask)
+        c_fixed = np.full(self.n_bins, np.nan)
+        k = min(self.n_bins, len(c))
+        c_fixed[:k] = c[:k]
+        return {"c_large": c_fixed, "radial_index": index}

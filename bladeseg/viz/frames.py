@@ -46,6 +46,7 @@ from typing import Optional
 import numpy as np
 
 from bladeseg.io.atomic import atomic_text, atomic_write, remove_temporaries
+from bladeseg.sim.measure import observed
 from bladeseg.sim.triggers import EverySimSeconds, Never, Trigger
 from bladeseg.sim.writer import Writer
 from bladeseg.viz.renderer import FrameRenderer, FrameTiming
@@ -159,7 +160,7 @@ class FrameWriter(Writer):
         """The frame of ``engine``'s current state (not written)."""
         if self.run is None:
             raise RuntimeError("attach the FrameWriter to a run first (run.add_writer or writer.attach(run))")
-        p = engine.particles()
+        p = observed(self.scene, engine.particles())  # the annulus: its channel unrolled
         if self.renderer is None:
             self._setup(p)
         overlays = overlays_for(p, self.scene, time_s=engine.time, step=engine.step_count,

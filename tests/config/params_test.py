@@ -31,7 +31,7 @@ OUT_OF_RANGE = {
     "bed.polydispersity": 0.5, "bed.density": -1.0, "bed.packing_fraction": 0.75,
     "domain.width_over_dL": 0.0, "domain.length_over_h": -1.0, "domain.headroom": -0.01,
     "wall.diameter": 0.0, "wall.lattice": "hexagonal",
-    "blade.height_ratio": 0.0, "blade.speed": -0.1, "blade.diameter": 0.0,
+    "blade.height_ratio": 0.0, "blade.speed": -0.1, "blade.diameter": 0.0, "blade.inclination": 71.0,
     "contact.contact_time": 0.0, "contact.restitution": 0.0, "contact.friction": -0.01,
     "contact.kinematic_mass": "heavy",
     "numerics.tc_over_dt": 4.0, "numerics.precision": "f16", "numerics.arch": "tpu", "numerics.threads": 0,
@@ -46,6 +46,7 @@ OUT_OF_RANGE = {
     "record.layer_passes": [-1],
     "sleep.speed": 0.0, "sleep.calm_time": -1.0, "sleep.force_change": 0.0, "sleep.wake_ahead": -0.1,
     "sleep.wake_behind": -1.0,
+    "annulus.inner_diameter": 0.0, "annulus.outer_diameter": -0.3,
 }
 
 

@@ -122,8 +122,9 @@ def test_every_notebook_has_its_check():
     assert sorted(CHECKS) == [p.name for p in NOTEBOOKS]
 
 
-# Every notebook runs in CI in its FAST mode (the accuracy notebook's FAST mode: 3 runs of 1 pass).
-LONG: set = set()
+# Every notebook runs in its FAST mode; in CI all but the accuracy notebook (its FAST mode, 3 runs
+# of 1 pass, is the quick accuracy study that tests/studies/accuracy_test.py runs in CI).
+LONG: set = {"04-accuracy-vs-cost.ipynb"}
 
 
 @pytest.mark.slow

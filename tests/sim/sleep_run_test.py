@@ -35,6 +35,7 @@ def test_awake_fractions_are_recorded_per_pass(straight):
     assert awake["awake_fraction_min"].min() < 1.0  # some of the bed did sleep
 
 
+@pytest.mark.long  # CI: the engine's sleeping resume (tests/engine/sleep_test.py) and the run's ctrl-c resume
 def test_ctrl_c_mid_pass_with_sleepers_resumes_bit_exact(straight, tmp_path):
     out = tmp_path / "interrupted"
     run = R.Run.create(tiny_scene(*SLEEPY, "run.frames_every=0.05"), out, passes=2, console=False)

@@ -133,6 +133,7 @@ def test_bad_requests_are_refused():
                              write=False)
 
 
+@pytest.mark.long  # CI: the worker protocol in the bench test, f32 physics in CI's f32 pass
 def test_single_precision_variant_runs_in_a_worker(tmp_path, monkeypatch):
     """A variant in another precision than this process's runs through
     ``python -m bladeseg.studies.variant worker`` and comes back as the same statistics."""

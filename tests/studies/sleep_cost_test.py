@@ -7,6 +7,7 @@ from support import tiny_scene
 pytestmark = pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning")
 
 
+@pytest.mark.long  # CI: the engine's nobody-asleep step equals the step without the effect
 def test_thresholds_that_never_trigger_give_the_awake_run_bit_for_bit(tmp_path):
     scene = tiny_scene("sleep.speed=1e-12", "sleep.wake_behind=1.0")
     result = SC.sleep_cost(scene, passes=2, chunks_per_pass=4, log=None, max_chunks=3)

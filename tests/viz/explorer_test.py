@@ -26,6 +26,7 @@ def test_controls_map_to_scene_keys():
 
 
 @pytest.mark.slow
+@pytest.mark.long  # CI: the explorer's live run (the blade speed test)
 def test_button_runs_the_controls_values_and_keeps_the_result(tmp_path):
     explorer = X.Explorer("tiny", passes=1, out=tmp_path, width=320)
     explorer.widget()
