@@ -49,6 +49,9 @@ def register(subparsers):
     a.add_argument("--seeds", type=int, default=2, help="reference seeds, >= 2 (default 2)")
     a.add_argument("--threads", type=int, default=None, help="CPU threads (default: Taichi's)")
     a.add_argument("--arch", default="cpu", help="Taichi backend (default cpu)")
+    a.add_argument("--only", default=None, metavar="LABEL,LABEL",
+                   help="run only these planned runs (labels as printed, e.g. reference-seed0,tc_over_dt-25); "
+                        "rerunning the same command keeps finished runs and continues interrupted ones")
     a.set_defaults(handler=run)
     register_stability(which)
     register_sleep(which)
@@ -173,8 +176,9 @@ def run(args) -> int:
     if runtime.current() is None:
         runtime.init(arch=args.arch, precision="f64", threads=args.threads)
     try:
+        only = [x.strip() for x in args.only.split(",") if x.strip()] if args.only else None
         accuracy_study(args.base, knobs, quick=args.quick, values=values,
-                       passes=args.passes, seeds=args.seeds, out=args.out, threads=args.threads)
+                       passes=args.passes, seeds=args.seeds, out=args.out, threads=args.threads, only=only)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -63,6 +63,9 @@ def demo() -> Scene:
       flow (v_b/sqrt(g h) = 0.6 instead of 0.15): the bump and the per-pass
       mixing differ, and tau (in passes) is expected to shrink as 1/v_b.
     * Blade starts once the bed is at rest (start = "rest"), not at 3 s.
+    * Headroom 2 cm, not the 4.1 cm a blade throwing spheres at twice its
+      0.4 m/s could need (``Scene.launch_height``): the demo's runs never
+      came near the box top, and its results are kept as they were.
     * Verlet skin 1.2 mm (study scenes 0.4 mm): with the longer step, particles
       the fast blade throws cross a 0.4 mm skin in a few steps; the wider skin
       halves the wall time per pass (measured: 1000 steps in 2.0 s at
@@ -81,7 +84,7 @@ def demo() -> Scene:
     """
     return Scene(name="demo",
                  bed=BedSpec(depth_over_dL=5.7),
-                 domain=DomainSpec(width_over_dL=3.0, length_over_h=5.0),
+                 domain=DomainSpec(width_over_dL=3.0, length_over_h=5.0, headroom=0.02),
                  blade=BladeSpec(height_ratio=2.5, speed=0.4),
                  contact=ContactSpec(contact_time=2e-3),
                  numerics=NumericsSpec(tc_over_dt=25.0, skin=1.2e-3),

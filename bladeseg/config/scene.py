@@ -23,6 +23,9 @@ from bladeseg.config.sections import (
     GRAVITY, AnnulusSpec, BedSpec, BladeSpec, ContactSpec, DomainSpec, EffectsSpec, NumericsSpec, PreparationSpec,
     RecordSpec, RunSpec, SleepSpec, WallSpec)
 
+DEFAULT_HEADROOM = 0.02
+"""Free height [m] above the initial grid when ``domain.headroom`` is unset and the blade is slow."""
+
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]*$")
 """What a scene name may be: usable as a folder name."""
 
@@ -244,11 +247,29 @@ class Scene:
 
     @property
     def ly(self) -> float:
-        """Box height [m]: ``headroom`` above the highest sphere of the initial
+        """Box height [m]: :attr:`headroom` above the highest sphere of the initial
         state (the top of the top grid layer, the blade top or the wall top)."""
         top = max(bed_grid(self).top, self.blade_top if self.has_blade else 0.0,
                   self.wall_top if self.has_wall else 0.0)
-        return top + self.domain.headroom
+        return top + self.headroom
+
+    @property
+    def launch_height(self) -> float:
+        """How high [m] a sphere the blade throws can rise: ``(2 v_b)^2 / 2g``
+        (it leaves the blade at most at twice the blade's speed), plus one large
+        diameter; 0 without a blade or gravity."""
+        if not self.has_blade or self.gravity <= 0.0:
+            return 0.0
+        return (2.0 * self.blade.speed) ** 2 / (2.0 * self.gravity) + self.bed.d_large
+
+    @property
+    def headroom(self) -> float:
+        """Free height [m] above the initial state: ``domain.headroom``, or unset
+        the larger of 0.02 m and :attr:`launch_height`, so a fast blade's domain
+        is as tall as its speed needs (0.02 m up to v_b = 0.24 m/s with 8 mm beads)."""
+        if self.domain.headroom is not None:
+            return self.domain.headroom
+        return max(DEFAULT_HEADROOM, self.launch_height)
 
     @property
     def free_fall_time(self) -> float:

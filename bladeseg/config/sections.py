@@ -91,8 +91,9 @@ class DomainSpec:
     """Periodic box size; the box height follows from the initial grid."""
     width_over_dL: float = param(6.0, "-", "spanwise period L_x in units of d_large", positive())
     length_over_h: float = param(9.5, "-", "streamwise period L_z in units of h", positive())
-    headroom: float = param(0.02, "m", "free height above the top of the initial grid",
-                            at_least(0.0, "a non-negative length in metres"))
+    headroom: Optional[float] = param(
+        None, "m", "free height above the top of the initial grid (unset: 0.02 m, or more for a fast blade: "
+                   "Scene.launch_height)", at_least(0.0, "a non-negative length in metres, or unset"))
 
 
 @dataclass(frozen=True)

@@ -118,7 +118,7 @@ from bladeseg.studies.knobs import (KNOBS, QUICK_BASE, QUICK_BASE_OVERRIDES, QUI
                                     plan_runs, reference_settings, scene_for)
 from bladeseg.studies.plot import plot_accuracy
 from bladeseg.studies.report import StudyResult, markdown_table, write_outputs
-from bladeseg.studies.variant import impact_accuracy, measure_run, run_variant
+from bladeseg.studies.variant import impact_accuracy, measure_run, run_state, run_variant
 
 __all__ = ["Knob", "KNOBS", "QUICK_KNOBS", "QUICK_BASE", "QUICK_BASE_OVERRIDES", "STATISTICS", "ANALYTIC", "COST",
            "CSV_COLUMNS", "WITHIN_NOISE_FACTOR", "StudyResult", "accuracy_study", "measure_run", "impact_accuracy",
@@ -128,7 +128,7 @@ __all__ = ["Knob", "KNOBS", "QUICK_KNOBS", "QUICK_BASE", "QUICK_BASE_OVERRIDES",
 def accuracy_study(base=None, knobs: Optional[Sequence[str]] = None, *, quick: bool = False,
                    values: Optional[dict] = None, passes: Optional[int] = None, seeds: int = 2,
                    out="outputs/accuracy", threads: Optional[int] = None, log=print,
-                   write: bool = True) -> StudyResult:
+                   write: bool = True, only: Optional[Sequence[str]] = None) -> StudyResult:
     """Run the study and (``write``) write its outputs into ``out``.
 
     ``base``: a Scene or a preset name (default ``demo``; ``quick``: ``tiny``
@@ -138,7 +138,16 @@ def accuracy_study(base=None, knobs: Optional[Sequence[str]] = None, *, quick: b
     ``quick`` uses each knob's ``quick_values`` and 2 passes; ``passes``
     (default 3, quick 2); ``seeds``: reference seeds (>= 2); ``threads``: CPU
     threads of a runtime started here and of f32 subprocesses (default: those
-    of the running runtime)."""
+    of the running runtime).
+
+    Resumable: running the same study again measures the variants already
+    finished in ``out/runs`` as they are and continues interrupted ones from
+    their checkpoints (:func:`bladeseg.studies.variant.run_state`). ``only``:
+    run just these labels (``reference-seed0``, ``tc_over_dt-25``, ...; the
+    planned labels are printed first), e.g. one share of the study per
+    machine; the comparison and the files are written once every planned
+    run is finished (a later run without ``only`` measures them all).
+    Before anything runs, the estimated cost of what is left is printed."""
     from bladeseg import runtime
     t_start = time.perf_counter()
     if seeds < 2:
@@ -159,12 +168,28 @@ def accuracy_study(base=None, knobs: Optional[Sequence[str]] = None, *, quick: b
     out = Path(out)
     runs_dir = out / "runs"
     plan = plan_runs(chosen, ref_settings, base_scene.seed, seeds)
+    scenes = [scene_for(base_scene, item["settings"], item["seed"], item["label"], passes, rt.arch)
+              for item in plan]
+    labels = [item["label"] for item in plan]
+    unknown = sorted(set(only or ()) - set(labels))
+    if unknown:
+        raise ValueError(f"--only: no planned run is labelled {', '.join(unknown)}; the plan: {', '.join(labels)}")
+    chosen_runs = [i for i, label in enumerate(labels) if only is None or label in only]
+    states = {i: run_state(scenes[i], runs_dir / labels[i]) for i in chosen_runs}
+    if log:
+        log(estimate_line([scenes[i] for i in chosen_runs if states[i] != "done"], passes,
+                          sum(states[i] == "done" for i in chosen_runs)))
     rows = []
     for i, item in enumerate(plan):
-        scene = scene_for(base_scene, item["settings"], item["seed"], item["label"], passes, rt.arch)
+        scene = scenes[i]
+        if i not in chosen_runs:
+            if run_state(scene, runs_dir / item["label"]) != "done":
+                continue  # another share's: measured by the run that finds it finished
         if log:
+            note = {"done": " (finished: measured as it is)", "interrupted": " (continues from its checkpoint)"}
             log(f"[{i + 1}/{len(plan)}] {item['label']}: {S.estimate_counts(scene).total} particles, "
-                f"{passes} passes of {scene.pass_time:.3g} s, dt = {scene.dt:.3g} s")
+                f"{passes} passes of {scene.pass_time:.3g} s, dt = {scene.dt:.3g} s"
+                f"{note.get(states.get(i, 'done'), '')}")
         stats = run_variant(scene, runs_dir / item["label"], threads=threads)
         row = {k: item[k] for k in ("label", "role", "knob", "value", "seed")}
         row.update(stats)
@@ -173,6 +198,12 @@ def accuracy_study(base=None, knobs: Optional[Sequence[str]] = None, *, quick: b
         if log:
             log(f"    {row['wall_per_pass']:.3g} s/pass, Y_CM rise {row['ycm_rise_per_pass']:+.4f}/pass, "
                 f"phi {row['packing_fraction']:.4f} ({stats.get('total_wall_seconds', math.nan):.1f} s)")
+    if len(rows) < len(plan):
+        if log:
+            log(f"{len(rows)} of {len(plan)} planned runs are finished; the comparison and its files come once "
+                f"all are (run the same command without --only)")
+        return StudyResult(rows, {}, {"base": base_scene.name, "passes": passes, "partial": True}, out,
+                           time.perf_counter() - t_start, {})
     reference = compare_to_reference(rows)
     settings = {"base": base_scene.name, "quick": quick, "passes": passes, "seeds": seeds,
                 "knobs": {k: list(v) for k, v in chosen.items()},
@@ -187,3 +218,22 @@ def accuracy_study(base=None, knobs: Optional[Sequence[str]] = None, *, quick: b
             log("wrote " + ", ".join(str(p) for p in result.paths.values()))
         log(f"total wall time {result.total_wall_seconds:.1f} s")
     return result
+
+
+def estimate_line(scenes, passes: int, finished: int) -> str:
+    """The study's cost before it starts: particle-steps of the runs left
+    (settling counted as the blade-start time's steps) and the wall time at
+    the rate measured on 2 CPU cores (:func:`bladeseg.config.resources.estimated_rate`)."""
+    from bladeseg.build import estimate_counts
+    from bladeseg.config.resources import duration, estimated_rate
+    steps = seconds = 0.0
+    for sc in scenes:
+        n = estimate_counts(sc).total
+        prep = sc.preparation
+        settle = prep.blade_start_time if prep.start == "time" else prep.max_settle_time
+        cost = n * (passes * sc.steps_per_pass + settle / sc.dt)
+        steps += cost
+        seconds += cost / estimated_rate(n)
+    done = f"; {finished} finished already" if finished else ""
+    return (f"{len(scenes)} runs to do{done}: {steps:.3g} particle-steps, about {duration(seconds)} at the rate "
+            f"measured on 2 CPU cores (settling at most its full time; a cached bed skips it)")

@@ -201,8 +201,8 @@ def run_bed_case(name: str, what: str, overrides, passes: float, settle: float |
 
 def blade_headroom(scene: S.Scene, duration: float) -> float:
     """The headroom a thrown sphere needs: ``(2 v_b)^2 / 2g`` (it leaves the
-    blade at most at 2 v_b), plus one large diameter."""
-    return (2.0 * scene.blade.speed) ** 2 / (2.0 * S.GRAVITY) + scene.bed.d_large
+    blade at most at 2 v_b), plus one large diameter (``Scene.launch_height``)."""
+    return scene.launch_height
 
 
 def weightless_headroom(scene: S.Scene, duration: float) -> float:

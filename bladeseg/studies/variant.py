@@ -10,6 +10,7 @@ import json
 import math
 import sys
 import time
+import zipfile
 from pathlib import Path
 from typing import Optional, Sequence
 
@@ -18,7 +19,7 @@ import numpy as np
 from bladeseg import config as S
 from bladeseg.studies.worker import run_worker, serve
 
-__all__ = ["impact", "impact_accuracy", "measure_run", "run_here", "run_variant"]
+__all__ = ["impact", "impact_accuracy", "measure_run", "run_state", "run_here", "run_variant"]
 
 WORKER_MODULE = "bladeseg.studies.variant"
 """Runs a variant in a fresh process: ``python -m bladeseg.studies.variant worker SCENE.toml OUT``."""
@@ -112,20 +113,44 @@ def _awake_fraction(run_dir) -> float:
     return float(np.mean(awake["awake_fraction_mean"]))
 
 
+def run_state(scene: S.Scene, out: Path) -> str:
+    """What ``out`` holds for ``scene``: ``"done"`` (this scene, all its passes
+    recorded and checkpointed), ``"interrupted"`` (this scene, a checkpoint
+    short of them), or ``"new"`` (nothing, or another scene: run afresh)."""
+    out = Path(out)
+    try:
+        same = S.Scene.from_toml(out / "scene.toml").to_dict() == scene.to_dict()
+        done = int(_run_meta(out)["passes_done"]) if same else -1
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile):  # absent or damaged: afresh
+        return "new"
+    if not same:
+        return "new"
+    return "done" if done >= scene.run.passes else "interrupted"
+
+
 def run_here(scene: S.Scene, out: Path) -> dict:
     """Run ``scene`` into ``out`` in this process's runtime and measure it
-    (:func:`measure_run`, :func:`impact_accuracy`, the total wall time)."""
+    (:func:`measure_run`, :func:`impact_accuracy`, the total wall time).
+    Resumable: a run of this scene already finished in ``out`` is measured
+    as it is, an interrupted one continues from its checkpoint
+    (:func:`run_state`; ``stats["continued"]`` says which)."""
     from bladeseg.sim.run import Run
     t0 = time.perf_counter()
-    run = Run.create(scene, out, overwrite=True, progress=False, console=False, frames=False)
-    try:
-        run.make_movie = False
-        run.run()
-    finally:
-        run.close()
+    state = run_state(scene, out)
+    if state != "done":
+        if state == "interrupted":
+            run = Run.resume(out, progress=False, console=False, frames=False)
+        else:
+            run = Run.create(scene, out, overwrite=True, progress=False, console=False, frames=False)
+        try:
+            run.make_movie = False
+            run.run()
+        finally:
+            run.close()
     stats = measure_run(out, scene)
     stats.update(impact_accuracy(scene))
     stats["total_wall_seconds"] = time.perf_counter() - t0
+    stats["continued"] = state
     return stats
 
 

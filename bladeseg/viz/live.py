@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from bladeseg.errors import UsageError
+from bladeseg.sim.measure import observed
 from bladeseg.viz.ggui import inside_scratch_dir, taichi_log_level
 from bladeseg.viz.renderer import FrameRenderer
 from bladeseg.viz.run_view import framing, overlays_for, scene_box
@@ -89,7 +90,7 @@ class LiveViewer:
     def __init__(self, engine, scene, width=960, height=None, color_by="species", steps_per_frame=None,
                  screenshot=None):
         self.engine, self.scene = engine, scene
-        p = engine.particles()
+        p = observed(scene, engine.particles())  # the annulus: its channel unrolled
         self.reference_y = p.position[:, 1].copy()
         y_range, size = framing(p.position, p.radius, p.kind, scene_box(scene), width, height, "side",
                                 scene=scene)
@@ -173,7 +174,7 @@ class LiveViewer:
         self.travel += self.speed * self.steps_per_frame * self.scene.dt
 
     def render(self) -> np.ndarray:
-        p = self.engine.particles()
+        p = observed(self.scene, self.engine.particles())
         label = f"{self.scene.name}   v_b = {self.speed:.3g} m/s" + ("   PAUSED" if self.paused else "")
         overlays = overlays_for(p, self.scene, time_s=self.engine.time, step=self.engine.step_count,
                                 label=label)

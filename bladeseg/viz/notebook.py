@@ -17,6 +17,7 @@ import base64
 
 import numpy as np
 
+from bladeseg.sim.measure import observed
 from bladeseg.sim.triggers import EveryPasses
 from bladeseg.sim.writer import Writer
 from bladeseg.viz.renderer import FrameRenderer, png_bytes
@@ -54,7 +55,7 @@ def current_frame(run_or_engine, scene=None, *, width=960, height=None, mode="si
         if scene is None:
             raise ValueError("current_frame(engine, scene): an engine needs its scene")
         engine, start, per_pass, ref = run_or_engine, None, None, None
-    p = engine.particles()
+    p = observed(scene, engine.particles())  # the annulus: its channel unrolled
     if ref is None:
         ref = dict(position=p.position, radius=p.radius, kind=p.kind)
     y_range, size = framing(ref["position"], ref["radius"], ref["kind"], scene_box(scene), width, height, mode,

@@ -158,3 +158,14 @@ def test_radial_concentration_splits_volumes_across_the_channel_and_signs_the_in
     assert solid.sum() == pytest.approx(4 / 3 * np.pi * np.sum(radius ** 3), rel=1e-12)
     assert index == pytest.approx((0.015 - 0.004) / 0.02, rel=1e-12)
     assert np.nanmax(c[x < 0.008]) == 0.0 and c[np.argmin(abs(x - 0.015))] == 1.0
+
+
+def test_an_unset_headroom_follows_the_blade_speed():
+    base = S.preset("h5.7-r2.5")
+    assert base.domain.headroom is None and base.headroom == 0.02  # slow blade: the fixed 2 cm
+    fast = base.with_overrides({"blade.speed": 1.0, "contact.contact_time": 1e-4})
+    # a sphere thrown at twice the blade's speed rises (2 v_b)^2 / 2g, plus a large diameter
+    assert fast.headroom == pytest.approx((2 * 1.0) ** 2 / (2 * 9.8) + fast.bed.d_large, rel=1e-12)
+    assert fast.ly - base.ly == pytest.approx(fast.headroom - 0.02, abs=1e-12)
+    assert base.with_overrides({"domain.headroom": 0.005}).headroom == 0.005  # set: as given
+    assert base.with_overrides({"effects.gravity": False}).headroom == 0.02

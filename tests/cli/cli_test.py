@@ -18,12 +18,13 @@ def bed_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("BLADESEG_CACHE", str(tmp_path / "bed-cache"))
 
 
-def test_presets_lists_all_fourteen(capsys):
+def test_presets_lists_all_eighteen(capsys):
+    # the study's twelve cases, demo, tiny, the annulus experiment and a tiny annulus, two inclined blades
     assert cli.main(["presets"]) == 0
     out = capsys.readouterr().out
     listed = [line.split()[0] for line in out.splitlines()[2:] if line.strip() and not line.startswith("wall")]
     listed = [name for name in listed if name in S.PRESETS]
-    assert listed == S.list_presets() and len(listed) == 14
+    assert listed == S.list_presets() and len(listed) == 18
     assert "particle-steps/s" in out
     tiny = next(line for line in out.splitlines() if line.startswith("tiny ")).split()
     scene = S.preset("tiny")

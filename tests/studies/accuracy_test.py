@@ -173,3 +173,35 @@ def test_command_refuses_bad_values_and_a_missing_study():
     with pytest.raises(UsageError, match="KNOB=V1,V2"):
         _command(["study", "accuracy", "--values", "tc_over_dt"])
     assert _command(["study"]) == 2  # without its subcommand: the help, listing the studies
+
+
+def test_rerunning_the_study_measures_its_finished_runs_without_running_them(result):
+    again = study.accuracy_study(quick=True, knobs=["tc_over_dt", "normal_clamp"], values={"tc_over_dt": list(TC)},
+                                 out=result.out_dir, log=None, write=False, only=["normal_clamp-true"])
+    assert [r["continued"] for r in again.rows] == ["done"] * len(result.rows)
+    for a, b in zip(result.rows, again.rows):
+        assert a["label"] == b["label"] and a["ycm_last"] == b["ycm_last"] and a["y0"] == b["y0"]
+
+
+def test_an_unknown_only_label_names_the_plan(result):
+    with pytest.raises(ValueError, match="no planned run is labelled tc_over_dt-7.*reference-seed0"):
+        study.accuracy_study(quick=True, knobs=["tc_over_dt"], values={"tc_over_dt": list(TC)},
+                             out=result.out_dir, log=None, write=False, only=["tc_over_dt-7"])
+
+
+def test_an_interrupted_variant_continues_from_its_checkpoint(tmp_path, monkeypatch):
+    from bladeseg import config as S
+    from bladeseg.sim.run import Run
+    from bladeseg.studies.variant import run_here, run_state
+    monkeypatch.setenv("BLADESEG_CACHE", str(tmp_path / "cache"))
+    scene = S.preset("tiny").with_overrides(study.QUICK_BASE_OVERRIDES).with_overrides({"run.passes": 2})
+    out = tmp_path / "run"
+    assert run_state(scene, out) == "new"
+    run = Run.create(scene, out, progress=False, console=False, frames=False)
+    run.run(1)  # stopped after one of its two passes, checkpointed
+    run.close()
+    assert run_state(scene, out) == "interrupted"
+    assert run_state(scene.with_overrides({"seed": 5}), out) == "new"  # another scene: afresh
+    stats = run_here(scene, out)
+    assert stats["continued"] == "interrupted" and stats["passes"] == 2
+    assert run_state(scene, out) == "done"
