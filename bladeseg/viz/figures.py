@@ -14,6 +14,7 @@ name                   what it shows                                  reads
 ``bump``               free surface in the blade frame per pass       flow/bump.npz, flow/bump.csv
 ``mean_speed``         ``|v| / v_b`` near the blade per pass          flow/mean_speed.csv
 ``layer``              top-layer thickness along ``z`` against ``N``  flow/layer.npz, flow/layer.csv
+``radial``             the annulus: ``c_L`` across the channel        flow/radial.npz, flow/radial.csv
 =====================  =============================================  ==============================
 
 A figure whose input is missing (a run without that recorder, or one still
@@ -35,14 +36,14 @@ from bladeseg.viz.figures_bed import (profiles_figure, profiles_from_run, ycm_co
                                       ycm_comparison_from_runs, ycm_figure, ycm_from_run)
 from bladeseg.viz.figures_flow import (bump_figure, bump_from_run, mean_speed_figure, mean_speed_from_run,
                                        velocity_field_figure, velocity_field_from_run)
-from bladeseg.viz.figures_pattern import (layer_figure, layer_from_run, trajectories_figure,
-                                          trajectories_from_run)
+from bladeseg.viz.figures_pattern import (layer_figure, layer_from_run, radial_figure, radial_from_run,
+                                          trajectories_figure, trajectories_from_run)
 
 __all__ = ["FIGURE_NAMES", "FIGURES_DIR", "FORMATS", "DEFAULT_FORMATS", "COMPARISON_NAME", "FigureReport",
            "FigureSkipped", "run_figures", "figure_report", "write_figures", "write_run_figures",
            "write_comparison", "parse_formats", "check_names", "figure_stems",
            "ycm_figure", "profiles_figure", "velocity_field_figure", "trajectories_figure", "bump_figure",
-           "mean_speed_figure", "layer_figure", "ycm_comparison_figure"]
+           "mean_speed_figure", "layer_figure", "radial_figure", "ycm_comparison_figure"]
 
 FROM_RUN: dict[str, Callable] = {
     "ycm": ycm_from_run,
@@ -52,6 +53,7 @@ FROM_RUN: dict[str, Callable] = {
     "bump": bump_from_run,
     "mean_speed": mean_speed_from_run,
     "layer": layer_from_run,
+    "radial": radial_from_run,                    # the annulus only
 }
 FIGURE_NAMES = tuple(FROM_RUN)
 """The figure names ``--only`` takes (``trajectories`` stands for every ``trajectories_passNNNN``)."""

@@ -1,7 +1,8 @@
 """Figures of what the blade does to the bed's structure: tracer trajectories
 through one pass per height band and species, and the space-time map of the
 large-rich top layer's thickness along ``z`` against ``N`` (the streamwise
-pattern). Each figure function takes plain arrays; ``*_from_run`` reads
+pattern); in the annulus, the concentration across the channel. Each figure
+function takes plain arrays; ``*_from_run`` reads
 ``RUN_DIR/flow/``.
 """
 from __future__ import annotations
@@ -15,7 +16,7 @@ from bladeseg.io import flow as F
 from bladeseg.viz.figures_base import FigureSkipped, integer_ticks, new_figure, read_input, run_info, scalar
 
 __all__ = ["SPECIES_NAMES", "trajectories_figure", "trajectories_from_run", "layer_figure",
-           "layer_from_run"]
+           "layer_from_run", "radial_figure", "radial_from_run"]
 
 SPECIES_NAMES = ("small", "large")
 """Species codes of the trajectory files: 0 small, 1 large."""
@@ -130,3 +131,57 @@ def layer_from_run(run_dir):
     if wavelength is not None and np.shape(wavelength) != np.shape(d["passes"]):
         wavelength = None
     return layer_figure(d["passes"], d["z"], d["thickness"], blade_z, wavelength)
+
+
+def radial_figure(passes: np.ndarray, x: np.ndarray, c_large: np.ndarray, radial_index: np.ndarray,
+                  width: float, title: Optional[str] = None):
+    """The annulus: ``c_L`` across the channel (``x`` from the inner wall, in
+    units of the width ``width``) at the first, a middle and the last record
+    (left), and the radial index ``(x_L - x_S) / width`` against ``N`` (right)."""
+    passes = np.asarray(passes, dtype=int)
+    x, c_large = np.asarray(x, dtype=float), np.atleast_2d(np.asarray(c_large, dtype=float))
+    radial_index = np.asarray(radial_index, dtype=float)
+    if c_large.shape != (passes.size, x.size) or radial_index.shape != passes.shape:
+        raise ValueError(f"c_large must be (records, bins) = ({passes.size}, {x.size}) and radial_index "
+                         f"(records,); got {c_large.shape} and {radial_index.shape}")
+    if not width > 0:
+        raise ValueError(f"width must be positive, got {width!r}")
+    fig = new_figure(10.0, 4.0)
+    left, right = fig.subplots(1, 2)
+    shown = sorted({0, passes.size // 2, passes.size - 1})
+    for k, i in enumerate(shown):
+        left.plot(x / width, c_large[i], "o-", ms=3, color=f"C{k}", label=f"N = {passes[i]}")
+    left.set_xlabel("distance from the inner wall / channel width [-]")
+    left.set_ylabel("large-particle concentration $c_L$ [-]")
+    left.set_xlim(0.0, 1.0)
+    left.legend(fontsize=8)
+    right.plot(passes, radial_index, "o-", ms=3, color="C3")
+    right.axhline(0.0, color="0.6", lw=0.8)
+    right.set_xlabel("pass N [-]")
+    right.set_ylabel("radial index $(x_L - x_S)$ / width [-]")
+    integer_ticks(right.xaxis)
+    fig.suptitle(title or "across the annulus's channel: > 0 when the large particles gather outwards",
+                 fontsize=9)
+    return fig
+
+
+def radial_from_run(run_dir):
+    """:func:`radial_figure` of ``flow/radial.npz`` (the annulus); nothing for a
+    slab run (``{}``: the figure does not apply), skipped when an annulus run lacks the file."""
+    info = run_info(run_dir)
+    if not (info.flow_dir / F.RADIAL_NPZ).exists() and not _is_annulus(info.path):
+        return {}
+    d = read_input(F.read_radial, info.path, "flow/radial.npz", ("passes", "x_centres", "c_large", "radial_index"))
+    if np.size(d["passes"]) == 0:
+        raise FigureSkipped("flow/radial.npz holds no passes yet")
+    x = np.asarray(d["x_centres"], dtype=float)
+    width = 2.0 * x[-1] - x[-2] if x.size > 1 else 2.0 * x[0]  # the last bin's far edge
+    return {"radial": radial_figure(d["passes"], x, d["c_large"], d["radial_index"], width)}
+
+
+def _is_annulus(run_dir) -> bool:
+    from bladeseg import config as S
+    try:
+        return S.Scene.from_toml(run_dir / "scene.toml", validate=False).annulus.enabled
+    except (OSError, ValueError):
+        return False

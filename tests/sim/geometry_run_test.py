@@ -54,6 +54,11 @@ def test_annulus_pass_conserves_particles_between_its_walls(tmp_path):
                                      mask=window.outside(seen.position))[3]
     assert radial["radial_index"][-1] == pytest.approx(outside, rel=1e-12)
     run.close()
+    # its figure: c_L across the channel and the radial index per pass
+    from bladeseg.viz import figures as FG
+    report = FG.figure_report(run.out_dir, only=["radial", "ycm"])
+    assert set(report.figures) == {"radial", "ycm"} and report.skipped == {}
+    assert report.figures["radial"].axes[1].lines[0].get_ydata()[-1] == pytest.approx(outside, rel=1e-12)
 
 
 @pytest.mark.slow
