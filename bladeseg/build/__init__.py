@@ -142,7 +142,7 @@ def settle_cache_key(scene) -> str:
     differ only in what happens after settling share one settled state.
 
     Included: ``seed``; all of ``bed`` (with the effective polydispersity, 0 when
-    that effect is off), ``domain``, ``wall`` and ``contact``; whether the blade
+    that effect is off), ``domain`` (with the effective headroom, ``Scene.headroom``), ``wall`` and ``contact``; whether the blade
     exists and, if so, ``blade.height_ratio`` and ``blade.diameter`` (it stands
     in the bed while it settles) and its inclination when not vertical;
     ``annulus`` when enabled; ``dt`` and ``numerics.precision``; the
@@ -161,6 +161,8 @@ def settle_cache_key(scene) -> str:
     preparation = ({"start": "time", "blade_start_time": prep.blade_start_time} if prep.start == "time"
                    else {"start": prep.start, "rest_kinetic_energy": prep.rest_kinetic_energy,
                          "max_settle_time": prep.max_settle_time})
+    domain = dataclasses.asdict(scene.domain)
+    domain["headroom"] = scene.headroom  # unset, it follows the blade's speed: the box height counts
     blade = {"enabled": scene.has_blade}
     if scene.has_blade:
         blade.update(height_ratio=scene.blade.height_ratio, diameter=scene.blade.diameter)
@@ -168,7 +170,7 @@ def settle_cache_key(scene) -> str:
             blade["inclination"] = scene.blade.inclination
     shaping = {
         "builder_version": BUILDER_VERSION, "seed": scene.seed, "bed": bed,
-        "domain": dataclasses.asdict(scene.domain), "wall": dataclasses.asdict(scene.wall),
+        "domain": domain, "wall": dataclasses.asdict(scene.wall),
         "blade": blade, "contact": dataclasses.asdict(scene.contact),
         "numerics": {"dt": scene.dt, "precision": scene.numerics.precision},
         "effects": effects, "preparation": preparation,

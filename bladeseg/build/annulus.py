@@ -72,8 +72,20 @@ class RingRows:
     def hole_radius(self) -> float:
         """Radius [m] of the largest sphere that could pass between four
         spheres of two neighbouring rows, at their worst alignment (square)."""
-        gap = self.diameter * ROW_SPACING
+        gap = self.row_gap
         return 0.5 * math.hypot(self.widest_spacing, gap) - 0.5 * self.diameter
+
+    @property
+    def row_gap(self) -> float:
+        """Largest distance [m] between neighbouring rows (in radius for the
+        bottom's rings, in height for a side wall's rows)."""
+        if len(self.radii) < 2:
+            return self.diameter * ROW_SPACING
+        step = np.abs(np.diff(self.radii))
+        rise = np.abs(np.diff(self.heights))
+        # neighbours: rings at one height (the bottom), rows on one cylinder (a side wall)
+        gaps = np.concatenate([step[rise == 0], rise[step == 0]])
+        return float(gaps.max()) if gaps.size else self.diameter * ROW_SPACING
 
     def positions(self, channel: AnnulusChannel) -> np.ndarray:
         """Centres, shape (count, 3) [m], row by row."""

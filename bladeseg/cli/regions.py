@@ -104,7 +104,7 @@ def compare_rules(run_dir) -> dict:
     from bladeseg import analysis as A
     from bladeseg.errors import RunError
     from bladeseg.io.metrics import read_metrics
-    from bladeseg.sim.measure import blade_region
+    from bladeseg.sim.measure import blade_region, observed
     from bladeseg.sim.outputs import fit_series
 
     run_dir = Path(run_dir)
@@ -119,6 +119,7 @@ def compare_rules(run_dir) -> dict:
     passes, blade_zs, extents, overrun = [], [], [], []
     for n, f in files:
         p, bz = _load(f)
+        p = observed(scene, p)  # the annulus: snapshots hold lab positions, blade_z is along the channel
         window, detected, _, _ = blade_region(scene, p, bz)
         passes.append(n)
         blade_zs.append(bz)

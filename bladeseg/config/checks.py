@@ -136,13 +136,17 @@ def consistency_errors(scene) -> tuple[list[str], list[str]]:
     errors += species_errors(scene)
     errors += contact_softness_errors(scene)
     errors += sleep_errors(scene)
-    if scene.has_blade and scene.blade.speed * scene.dt > MAX_BLADE_STEP * d_min:
+    fastest = scene.blade.speed  # the annulus: the blade's outer end moves faster than mid-channel
+    if scene.annulus.enabled:
+        a = scene.annulus
+        fastest *= a.outer_diameter / (0.5 * (a.inner_diameter + a.outer_diameter))
+    if scene.has_blade and fastest * scene.dt > MAX_BLADE_STEP * d_min:
         errors.append(
             f"numerics.tc_over_dt = {scene.numerics.tc_over_dt:g} with blade.speed = {scene.blade.speed:g} m/s: "
-            f"the blade moves {scene.blade.speed * scene.dt * mm:.3g} mm per step of dt = {scene.dt:.3g} s, more "
+            f"the blade moves {fastest * scene.dt * mm:.3g} mm per step of dt = {scene.dt:.3g} s, more "
             f"than {MAX_BLADE_STEP:g} of the smallest bed diameter ({d_min * mm:.2f} mm): a sphere in its way "
             f"would be pushed that deep into it within one step. Use numerics.tc_over_dt >= "
-            f"{math.ceil(scene.blade.speed * scene.contact.contact_time / (MAX_BLADE_STEP * d_min))}, or a "
+            f"{math.ceil(fastest * scene.contact.contact_time / (MAX_BLADE_STEP * d_min))}, or a "
             f"slower blade.speed")
     if not errors:  # the estimates need a consistent scene
         errors += resource_errors(scene, estimate_counts(scene))

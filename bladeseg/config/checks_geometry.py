@@ -15,7 +15,11 @@ def inclination_errors(scene) -> list[str]:
     only there."""
     if not scene.has_blade or scene.blade.inclination == 0.0:
         return []
-    behind, ahead = blade_layout(scene).footprint()
+    if scene.effects.sleep:
+        return [f"effects.sleep does not combine with blade.inclination = {scene.blade.inclination:g} deg: the "
+                f"wake zone that keeps particles near the blade awake follows one streamwise position, and an "
+                f"inclined blade spans several; use a vertical blade (blade.inclination = 0) with sleeping"]
+    behind, ahead = footprint(scene)
     reach = ahead - behind
     r = scene.record
     window = (r.region_behind + r.region_ahead) * scene.h + reach
@@ -25,6 +29,20 @@ def inclination_errors(scene) -> list[str]:
                 f"ahead) that covers all of L_z = {scene.L_z * 1e3:.3g} mm and leaves no bed to measure: use a "
                 f"smaller inclination or a longer domain.length_over_h"]
     return []
+
+
+def footprint(scene) -> tuple[float, float]:
+    """The blade's streamwise footprint [m] behind (<= 0) and ahead (>= 0) of
+    its top row, as measurements see it: in the annulus, a row's lean is a
+    distance at its own radius, so along the mid-channel arc it is longest at
+    the innermost row (scaled by ``r_mid / r``)."""
+    layout = blade_layout(scene)
+    behind, ahead = layout.footprint_from_top()
+    if scene.annulus.enabled:
+        ch = scene.channel
+        stretch = ch.r_mid / (ch.r_inner + 0.5 * layout.sx)
+        return behind * stretch, ahead * stretch
+    return behind, ahead
 
 
 def annulus_errors(scene) -> list[str]:
@@ -39,6 +57,9 @@ def annulus_errors(scene) -> list[str]:
         return [f"annulus.outer_diameter = {a.outer_diameter:g} m must exceed annulus.inner_diameter = "
                 f"{a.inner_diameter:g} m (the channel lies between them)"]
     errors = []
+    if not scene.has_wall:
+        errors.append("effects.wall = false leaves the annulus without its walls and bottom: nothing would hold "
+                      "the bed; keep effects.wall on with annulus.enabled")
     if scene.L_x < scene.min_width * (1.0 - REL_TOL):
         errors.append(
             f"annulus.outer_diameter - annulus.inner_diameter = {2 * scene.L_x * mm:.2f} mm gives a channel "
@@ -53,7 +74,8 @@ def annulus_errors(scene) -> list[str]:
                            ("side walls", annulus_layout.side_walls(scene))):
             if rows.hole_radius >= half:
                 errors.append(
-                    f"wall.diameter = {scene.wall.diameter * mm:.2f} mm: the annulus's {name} have holes a sphere "
+                    f"wall.diameter = {scene.wall.diameter * mm:.2f} mm: the annulus's {name} "
+                    f"{'has' if name == 'bottom' else 'have'} holes a sphere "
                     f"of radius {rows.hole_radius * mm:.2f} mm passes through, and the smallest bed sphere has "
                     f"radius {half * mm:.2f} mm; use a smaller wall.diameter")
     return errors

@@ -126,7 +126,7 @@ def annulus_experiment() -> Scene:
     species, p = 0.04 (the small beads' 3.12 +- 0.13 mm; the large beads'
     +- 0.06 mm is 1 %); the study's contact model (t_c = 0.5 ms, epsilon = 0.8,
     mu = 0.4, dt = t_c/50), wall and blade spheres. Ten passes (revolutions),
-    as the experiment's picture. About 79 000 spheres, 50 000 of them the
+    as the experiment's picture. About 72 000 spheres, 43 000 of them the
     frozen walls, and 763 000 steps per revolution."""
     d_large = 5.98e-3
     return Scene(name="annulus-experiment",

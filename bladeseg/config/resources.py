@@ -29,7 +29,7 @@ import os
 from dataclasses import dataclass
 from typing import Optional
 
-from bladeseg.build import blade_layout, wall_lattice
+from bladeseg.build import blade_layout, build_box, wall_lattice
 
 __all__ = ["MEASURED_RATES", "estimated_rate", "duration", "MAX_STEPS", "ALLOW_LARGE_ENV", "MemoryEstimate",
            "row_capacity", "memory_estimate", "available_memory", "resource_errors"]
@@ -147,8 +147,9 @@ def memory_estimate(scene, counts) -> MemoryEstimate:
     # force, radius, mass, inverse mass; rotation: angular velocity, torque, inverse inertia
     state = 3 * 24 + 8 + 9 * r + (7 * r if rot else 0)
     permuted = 3 * 24 + 8 + 6 * r + (4 * r if rot else 0)   # the scratch copy, and a saved state
-    cells = (max(1, math.floor(scene.L_x / scene.cutoff)) * max(1, math.floor(scene.ly / scene.cutoff))
-             * max(1, math.floor(scene.L_z / scene.cutoff)))
+    box = build_box(scene)  # the annulus: the square around it
+    cells = (max(1, math.floor(box.lx / scene.cutoff)) * max(1, math.floor(scene.ly / scene.cutoff))
+             * max(1, math.floor(box.lz / scene.cutoff)))
     per_row = 4 * 4 + 24                                   # counts, index of tag, reference position
     per_slot = 3 * 4 + 3 * r + (3 * r if rot else 0) + (6 * r if fric else 0)
     rows = n * (per_row + cap * per_slot)

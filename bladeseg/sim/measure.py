@@ -30,7 +30,7 @@ import numpy as np
 
 from bladeseg import analysis as A
 from bladeseg import kinds as K
-from bladeseg.build import blade_layout
+from bladeseg.config.checks_geometry import footprint as blade_footprint
 from bladeseg.io.metrics import check_row
 from bladeseg.io.profiles import ProfileSeries
 from bladeseg.sim.writer import PassRecord
@@ -81,7 +81,7 @@ def run_window(scene, blade_z):
         return None
     r = scene.record
     # an inclined blade's foot reaches behind or ahead of its top row (blade_z)
-    behind, ahead = blade_layout(scene).footprint_from_top()
+    behind, ahead = blade_footprint(scene)
     return A.blade_window(blade_z, scene.L_z, r.region_behind * scene.h - behind, r.region_ahead * scene.h + ahead)
 
 

@@ -160,7 +160,7 @@ class RadialRecorder(_SeriesRecorder):
         self.x = (np.arange(self.n_bins) + 0.5) * RADIAL_BIN
 
     def fixed(self):
-        return {"x_centres": self.x}
+        return {"x_centres": self.x, "width": np.float64(self.scene.L_x)}
 
     def measure(self, run, record):
         sc = self.scene

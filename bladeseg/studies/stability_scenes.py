@@ -169,7 +169,7 @@ def run_bed_case(name: str, what: str, overrides, passes: float, settle: float |
     box = S.build_box(scene)
     drive_steps = int(round(passes * scene.steps_per_pass)) if scene.has_blade else 0
     if headroom is not None:
-        box = Box(box.lx, box.ly - scene.domain.headroom + headroom(scene, drive_steps * scene.dt), box.lz)
+        box = Box(box.lx, box.ly - scene.headroom + headroom(scene, drive_steps * scene.dt), box.lz)
     if settle is not None:
         with warnings.catch_warnings():  # the scene's notes are kept above
             warnings.simplefilter("ignore")

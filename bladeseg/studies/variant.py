@@ -121,7 +121,7 @@ def run_state(scene: S.Scene, out: Path) -> str:
     try:
         same = S.Scene.from_toml(out / "scene.toml").to_dict() == scene.to_dict()
         done = int(_run_meta(out)["passes_done"]) if same else -1
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile):  # absent or damaged: afresh
+    except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile):  # absent or damaged: afresh
         return "new"
     if not same:
         return "new"

@@ -175,7 +175,7 @@ def radial_from_run(run_dir):
     if np.size(d["passes"]) == 0:
         raise FigureSkipped("flow/radial.npz holds no passes yet")
     x = np.asarray(d["x_centres"], dtype=float)
-    width = 2.0 * x[-1] - x[-2] if x.size > 1 else 2.0 * x[0]  # the last bin's far edge
+    width = scalar(d, "width", float(x[-1] + 0.5 * (x[1] - x[0])) if x.size > 1 else 2.0 * float(x[0]))
     return {"radial": radial_figure(d["passes"], x, d["c_large"], d["radial_index"], width)}
 
 

@@ -238,7 +238,9 @@ def test_settle_cache_key():
     key = S.settle_cache_key(base)
     assert re.fullmatch(r"[0-9a-f]{64}", key)
     assert S.settle_cache_key(S.preset("h5.7-r2.5")) == key
-    for same in (["run.passes=99"], ["blade.speed=0.3"], ["run.frames_every=0.1"], ["name=other"],
+    # a blade speed changes nothing while the unset headroom stays at its 2 cm (up to 0.24 m/s here;
+    # a faster blade's taller box: tests/build/geometry_test.py)
+    for same in (["run.passes=99"], ["blade.speed=0.2"], ["run.frames_every=0.1"], ["name=other"],
                  ["numerics.threads=2"], ["run.checkpoint_every_minutes=1"], ["numerics.arch=cuda"],
                  ["preparation.rest_kinetic_energy=1e-3"]):  # not used when start = "time"
         assert S.settle_cache_key(base.with_overrides(same)) == key, same

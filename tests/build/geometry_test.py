@@ -169,3 +169,38 @@ def test_an_unset_headroom_follows_the_blade_speed():
     assert fast.ly - base.ly == pytest.approx(fast.headroom - 0.02, abs=1e-12)
     assert base.with_overrides({"domain.headroom": 0.005}).headroom == 0.005  # set: as given
     assert base.with_overrides({"effects.gravity": False}).headroom == 0.02
+
+
+@pytest.mark.parametrize("overrides, needle", [
+    ({"effects.wall": False}, "without its walls"),
+    # the bottom's real ring spacing (not the nominal sqrt(3)/2 d) opens a hole for 3 mm spheres
+    ({"wall.diameter": 6e-3, "annulus.outer_diameter": 0.087, "bed.d_small": 3e-3}, "bottom has holes"),
+])
+def test_more_annulus_refusals(ring, overrides, needle):
+    with pytest.raises(ValueError, match=needle):
+        ring.with_overrides(overrides)
+
+
+def test_sleep_with_an_inclined_blade_is_refused():
+    with pytest.raises(ValueError, match="effects.sleep does not combine with blade.inclination"):
+        S.preset("tiny").with_overrides({"blade.inclination": -30.0, "effects.sleep": True})
+
+
+def test_the_settled_bed_key_follows_the_box_height_an_unset_headroom_gives():
+    base = S.preset("h5.7-r2.5")
+    keys = {S.settle_cache_key(base.with_overrides({"blade.speed": v, "contact.contact_time": 1e-4}))
+            for v in (0.1, 0.4, 1.0)}
+    slow = {S.settle_cache_key(base.with_overrides({"blade.speed": v, "contact.contact_time": 1e-4}))
+            for v in (0.05, 0.1)}
+    assert len(keys) == 3 and len(slow) == 1  # a slow blade's box is the fixed 2 cm one: the bed is shared
+
+
+def test_annulus_window_covers_an_inclined_blade_along_the_mid_channel_arc():
+    from bladeseg.sim.measure import observed, run_window
+    # margins of a micrometre: the window is the footprint itself
+    scene = S.preset("annulus-tiny").with_overrides({"blade.inclination": 30.0, "record.region_behind": 1e-4,
+                                                      "record.region_ahead": 1e-4})
+    p = observed(scene, S.build_particles(scene))
+    blade = p.position[p.kind == K.BLADE]
+    window = run_window(scene, blade[0, 2])
+    assert not window.outside(blade).any()
