@@ -46,11 +46,10 @@ from typing import Optional
 import numpy as np
 
 from bladeseg.io.atomic import atomic_text, atomic_write, remove_temporaries
-from bladeseg.sim.measure import observed
 from bladeseg.sim.triggers import EverySimSeconds, Never, Trigger
 from bladeseg.sim.writer import Writer
 from bladeseg.viz.renderer import FrameRenderer, FrameTiming
-from bladeseg.viz.run_view import DEFAULT_WIDTH, framing, overlays_for, reference_state, scene_box
+from bladeseg.viz.run_view import DEFAULT_WIDTH, framing, overlays_for, reference_state, scene_box, side_view
 
 __all__ = ["FRAMES_DIR", "INDEX_NAME", "FRAME_PATTERN", "INDEX_COLUMNS", "FrameWriter", "frames_trigger",
            "frame_path", "frame_number", "read_index", "next_frame_number", "rollback_frames", "clear_frames", "is_frame_file"]
@@ -160,7 +159,7 @@ class FrameWriter(Writer):
         """The frame of ``engine``'s current state (not written)."""
         if self.run is None:
             raise RuntimeError("attach the FrameWriter to a run first (run.add_writer or writer.attach(run))")
-        p = observed(self.scene, engine.particles())  # the annulus: its channel unrolled
+        p = side_view(self.scene, engine.particles())  # the annulus: unrolled, side walls hidden
         if self.renderer is None:
             self._setup(p)
         overlays = overlays_for(p, self.scene, time_s=engine.time, step=engine.step_count,

@@ -47,10 +47,9 @@ from pathlib import Path
 import numpy as np
 
 from bladeseg.errors import UsageError
-from bladeseg.sim.measure import observed
 from bladeseg.viz.ggui import inside_scratch_dir, taichi_log_level
 from bladeseg.viz.renderer import FrameRenderer
-from bladeseg.viz.run_view import framing, overlays_for, scene_box
+from bladeseg.viz.run_view import framing, overlays_for, scene_box, side_view
 
 __all__ = ["LiveViewer", "NoDisplayError", "display_problem", "parse_keys", "SPEED_FACTOR", "COLOR_CYCLE"]
 
@@ -90,7 +89,7 @@ class LiveViewer:
     def __init__(self, engine, scene, width=960, height=None, color_by="species", steps_per_frame=None,
                  screenshot=None):
         self.engine, self.scene = engine, scene
-        p = observed(scene, engine.particles())  # the annulus: its channel unrolled
+        p = side_view(scene, engine.particles())  # the annulus: unrolled, side walls hidden
         self.reference_y = p.position[:, 1].copy()
         y_range, size = framing(p.position, p.radius, p.kind, scene_box(scene), width, height, "side",
                                 scene=scene)
@@ -174,7 +173,7 @@ class LiveViewer:
         self.travel += self.speed * self.steps_per_frame * self.scene.dt
 
     def render(self) -> np.ndarray:
-        p = observed(self.scene, self.engine.particles())
+        p = side_view(self.scene, self.engine.particles())
         label = f"{self.scene.name}   v_b = {self.speed:.3g} m/s" + ("   PAUSED" if self.paused else "")
         overlays = overlays_for(p, self.scene, time_s=self.engine.time, step=self.engine.step_count,
                                 label=label)

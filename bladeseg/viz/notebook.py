@@ -17,11 +17,10 @@ import base64
 
 import numpy as np
 
-from bladeseg.sim.measure import observed
 from bladeseg.sim.triggers import EveryPasses
 from bladeseg.sim.writer import Writer
 from bladeseg.viz.renderer import FrameRenderer, png_bytes
-from bladeseg.viz.run_view import framing, overlays_for, reference_state, scene_box
+from bladeseg.viz.run_view import framing, overlays_for, reference_state, scene_box, side_view
 
 __all__ = ["current_frame", "NotebookWatcher"]
 
@@ -55,7 +54,7 @@ def current_frame(run_or_engine, scene=None, *, width=960, height=None, mode="si
         if scene is None:
             raise ValueError("current_frame(engine, scene): an engine needs its scene")
         engine, start, per_pass, ref = run_or_engine, None, None, None
-    p = observed(scene, engine.particles())  # the annulus: its channel unrolled
+    p = side_view(scene, engine.particles())  # the annulus: unrolled, side walls hidden
     if ref is None:
         ref = dict(position=p.position, radius=p.radius, kind=p.kind)
     y_range, size = framing(ref["position"], ref["radius"], ref["kind"], scene_box(scene), width, height, mode,

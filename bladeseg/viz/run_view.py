@@ -12,17 +12,21 @@ that strip (:func:`bladeseg.viz.camera.side_view_height`).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 from typing import Optional
 
+import numpy as np
+
 from bladeseg import analysis as A
 from bladeseg import kinds as K
 from bladeseg.io.snapshot import read_npz
+from bladeseg.sim.measure import observed
 from bladeseg.space import wrap_periodic
 from bladeseg.viz.camera import fit_y_range, side_view_height
 
-__all__ = ["DEFAULT_WIDTH", "BUMP_ROOM", "blade_z_of", "current_segregation_index", "overlays_for",
+__all__ = ["DEFAULT_WIDTH", "BUMP_ROOM", "blade_z_of", "side_view", "current_segregation_index", "overlays_for",
            "scene_box", "reference_state", "framing"]
 
 DEFAULT_WIDTH = 1280
@@ -73,6 +77,19 @@ def overlays_for(particles, scene, *, time_s, step, blade_start_step=None, steps
     if label:
         overlays["label"] = label
     return overlays
+
+
+def side_view(scene, particles):
+    """``particles`` as a side view shows them: the slab's as they are; the
+    annulus's unrolled into channel coordinates (:func:`bladeseg.sim.measure.observed`)
+    with its side walls drawn at zero size, since the near one would hide the
+    bed (the arrays keep every particle, so a reference state still lines up)."""
+    p = observed(scene, particles)
+    if scene.channel is None:
+        return p
+    x = p.position[:, 0]
+    side = (p.kind == K.WALL) & ((x < 0.0) | (x > scene.L_x))
+    return dataclasses.replace(p, radius=np.where(side, 0.0, p.radius))
 
 
 def scene_box(scene) -> tuple:

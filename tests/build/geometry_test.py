@@ -204,3 +204,18 @@ def test_annulus_window_covers_an_inclined_blade_along_the_mid_channel_arc():
     blade = p.position[p.kind == K.BLADE]
     window = run_window(scene, blade[0, 2])
     assert not window.outside(blade).any()
+
+
+def test_the_side_view_of_the_annulus_hides_its_side_walls_and_keeps_every_particle(ring, ring_built):
+    from bladeseg.viz.run_view import side_view
+    seen = side_view(ring, ring_built)
+    assert len(seen) == len(ring_built)
+    x = seen.position[:, 0]
+    wall = seen.kind == K.WALL
+    hidden = seen.radius == 0
+    # exactly the side walls (outside the channel, above the bottom) vanish; the bed and the blade stay
+    np.testing.assert_array_equal(hidden, wall & ((x < 0) | (x > ring.L_x)))
+    assert not hidden[~wall].any() and hidden[wall & (seen.position[:, 1] > ring.wall_top)].all()
+    tiny = S.preset("tiny")
+    built = S.build_particles(tiny)
+    assert side_view(tiny, built) is built  # the slab: as it is
