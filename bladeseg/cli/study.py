@@ -49,6 +49,9 @@ def register(subparsers):
     a.add_argument("--seeds", type=int, default=2, help="reference seeds, >= 2 (default 2)")
     a.add_argument("--threads", type=int, default=None, help="CPU threads (default: Taichi's)")
     a.add_argument("--arch", default="cpu", help="Taichi backend (default cpu)")
+    a.add_argument("--workers", type=int, default=None,
+                   help="run the variants in this many local processes at a time (each with --threads, default 1), "
+                        "then measure them; default: one after another in this process")
     a.add_argument("--only", default=None, metavar="LABEL,LABEL",
                    help="run only these planned runs (labels as printed, e.g. reference-seed0,tc_over_dt-25); "
                         "rerunning the same command keeps finished runs and continues interrupted ones")
@@ -177,8 +180,12 @@ def run(args) -> int:
         runtime.init(arch=args.arch, precision="f64", threads=args.threads)
     try:
         only = [x.strip() for x in args.only.split(",") if x.strip()] if args.only else None
-        accuracy_study(args.base, knobs, quick=args.quick, values=values,
-                       passes=args.passes, seeds=args.seeds, out=args.out, threads=args.threads, only=only)
+        executor = None
+        if args.workers is not None:
+            from bladeseg.sweep.executors import LocalExecutor
+            executor = LocalExecutor(workers=args.workers, threads=args.threads)
+        accuracy_study(args.base, knobs, quick=args.quick, values=values, passes=args.passes, seeds=args.seeds,
+                       out=args.out, threads=args.threads, only=only, executor=executor)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -128,7 +128,8 @@ __all__ = ["Knob", "KNOBS", "QUICK_KNOBS", "QUICK_BASE", "QUICK_BASE_OVERRIDES",
 def accuracy_study(base=None, knobs: Optional[Sequence[str]] = None, *, quick: bool = False,
                    values: Optional[dict] = None, passes: Optional[int] = None, seeds: int = 2,
                    out="outputs/accuracy", threads: Optional[int] = None, log=print,
-                   write: bool = True, only: Optional[Sequence[str]] = None) -> StudyResult:
+                   write: bool = True, only: Optional[Sequence[str]] = None,
+                   executor=None) -> StudyResult:
     """Run the study and (``write``) write its outputs into ``out``.
 
     ``base``: a Scene or a preset name (default ``demo``; ``quick``: ``tiny``
@@ -147,7 +148,11 @@ def accuracy_study(base=None, knobs: Optional[Sequence[str]] = None, *, quick: b
     planned labels are printed first), e.g. one share of the study per
     machine; the comparison and the files are written once every planned
     run is finished (a later run without ``only`` measures them all).
-    Before anything runs, the estimated cost of what is left is printed."""
+    Before anything runs, the estimated cost of what is left is printed.
+    ``executor``: a sweep executor (:mod:`bladeseg.sweep.executors`, e.g.
+    ``LocalExecutor(workers=2)``, or the Dask one) runs the runs left, each
+    as its own ``bladeseg run`` process, before they are measured here;
+    without one they run one after another in this process."""
     from bladeseg import runtime
     t_start = time.perf_counter()
     if seeds < 2:
@@ -179,6 +184,9 @@ def accuracy_study(base=None, knobs: Optional[Sequence[str]] = None, *, quick: b
     if log:
         log(estimate_line([scenes[i] for i in chosen_runs if states[i] != "done"], passes,
                           sum(states[i] == "done" for i in chosen_runs)))
+    if executor is not None:
+        todo = [i for i in chosen_runs if states[i] != "done"]
+        run_elsewhere(executor, [scenes[i] for i in todo], [labels[i] for i in todo], out, passes, log)
     rows = []
     for i, item in enumerate(plan):
         scene = scenes[i]
@@ -237,3 +245,32 @@ def estimate_line(scenes, passes: int, finished: int) -> str:
     done = f"; {finished} finished already" if finished else ""
     return (f"{len(scenes)} runs to do{done}: {steps:.3g} particle-steps, about {duration(seconds)} at the rate "
             f"measured on 2 CPU cores (settling at most its full time; a cached bed skips it)")
+
+
+def run_elsewhere(executor, scenes, labels, out: Path, passes: int, log=print) -> None:
+    """Run ``scenes`` into ``out/runs/<label>`` through a sweep executor, each
+    as a ``bladeseg run`` (or ``resume``) process of its own; the scenes are
+    written to ``out/scenes/``. A run that fails is reported here and run again
+    in this process by the measuring loop (which then says why, if it fails again)."""
+    if not scenes:
+        return
+    scene_dir = out / "scenes"
+    scene_dir.mkdir(parents=True, exist_ok=True)
+    specs = []
+    for sc, label in zip(scenes, labels):
+        sc.to_toml(scene_dir / f"{label}.toml")
+        specs.append({"id": label, "sweep_dir": str(out), "dir": f"runs/{label}", "scene": f"scenes/{label}.toml",
+                      "passes": passes, "precision": sc.numerics.precision, "arch": sc.numerics.arch})
+    if log:
+        log(f"{len(specs)} runs on {executor.describe()}")
+
+    def started(spec):
+        if log:
+            log(f"    started {spec['id']}")
+
+    def finished(result):
+        if log:
+            what = result["state"] if result["state"] == "done" else f"{result['state']}: {result.get('error', '')}"
+            log(f"    {result['id']}: {what} ({result.get('wall_seconds', 0.0):.1f} s)")
+
+    executor.run(specs, started, finished)

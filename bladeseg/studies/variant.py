@@ -119,13 +119,21 @@ def run_state(scene: S.Scene, out: Path) -> str:
     short of them), or ``"new"`` (nothing, or another scene: run afresh)."""
     out = Path(out)
     try:
-        same = S.Scene.from_toml(out / "scene.toml").to_dict() == scene.to_dict()
+        same = _comparable(S.Scene.from_toml(out / "scene.toml")) == _comparable(scene)
         done = int(_run_meta(out)["passes_done"]) if same else -1
     except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile):  # absent or damaged: afresh
         return "new"
     if not same:
         return "new"
     return "done" if done >= scene.run.passes else "interrupted"
+
+
+def _comparable(scene: S.Scene) -> dict:
+    """The scene as a dict without ``numerics.threads``: the engine gives the
+    same bits on any thread count, and a run made by a worker records its own."""
+    d = scene.to_dict()
+    d.get("numerics", {}).pop("threads", None)
+    return d
 
 
 def run_here(scene: S.Scene, out: Path) -> dict:

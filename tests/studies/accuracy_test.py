@@ -205,3 +205,20 @@ def test_an_interrupted_variant_continues_from_its_checkpoint(tmp_path, monkeypa
     stats = run_here(scene, out)
     assert stats["continued"] == "interrupted" and stats["passes"] == 2
     assert run_state(scene, out) == "done"
+
+
+def test_variants_run_through_a_sweep_executor_give_the_bits_of_this_process(result, tmp_path, monkeypatch):
+    from bladeseg.sweep.executors import LocalExecutor
+    monkeypatch.setenv("BLADESEG_CACHE", str(tmp_path / "cache"))
+    lines = []
+    part = study.accuracy_study(quick=True, knobs=["tc_over_dt", "normal_clamp"], values={"tc_over_dt": list(TC)},
+                                out=tmp_path / "study", log=lines.append, write=False, only=["normal_clamp-true"],
+                                executor=LocalExecutor(workers=1))
+    assert any("1 runs on local processes" in line for line in lines)
+    assert any("normal_clamp-true: done" in line for line in lines)
+    (row,) = part.rows  # only this share is finished: no comparison yet
+    assert part.reference == {} and row["continued"] == "done"
+    assert (tmp_path / "study" / "scenes" / "normal_clamp-true.toml").exists()
+    (same,) = [r for r in result.rows if r["label"] == "normal_clamp-true"]
+    for key in ("y0", "ycm_last", "ycm_rise_per_pass", "packing_fraction", "max_overlap_over_d_small"):
+        assert row[key] == same[key], key
