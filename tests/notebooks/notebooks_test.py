@@ -122,9 +122,10 @@ def test_every_notebook_has_its_check():
     assert sorted(CHECKS) == [p.name for p in NOTEBOOKS]
 
 
-# Every notebook runs in its FAST mode; in CI all but the accuracy notebook (its FAST mode, 3 runs
-# of 1 pass, is the quick accuracy study that tests/studies/accuracy_test.py runs in CI).
-LONG: set = {"04-accuracy-vs-cost.ipynb"}
+# Every notebook runs in its FAST mode; in CI the quickstart and the explorer. The study notebook's
+# FAST mode is a small sweep and its collection (tests/sweep runs both in CI), the accuracy notebook's
+# the quick accuracy study (tests/studies/accuracy_test.py in CI).
+LONG: set = {"03-the-study.ipynb", "04-accuracy-vs-cost.ipynb"}
 
 
 @pytest.mark.slow
