@@ -2,6 +2,7 @@
 reused set gives the bits of fresh fields, only an identical layout is reused,
 and parked memory stays bounded."""
 import numpy as np
+import pytest
 
 from bladeseg.engine import Engine, pool
 from bladeseg.contact import ContactModel
@@ -77,6 +78,7 @@ def test_parked_memory_stays_within_its_bound(monkeypatch):
     assert pool.parked_bytes() == 0
 
 
+@pytest.mark.long  # CI: a reused field set gives the bits of fresh fields
 def test_a_parked_set_comes_back_holding_only_zeros_and_its_constants():
     p, box = small_pile(seed=3)
     pool.free_parked()

@@ -75,6 +75,7 @@ def net_force_over_weight(e):
 
 
 @pytest.mark.physics
+@pytest.mark.long  # CI: the nobody-asleep step equals the awake step, the wake zone, the sleeping resume
 def test_a_sleeping_column_keeps_its_place_and_its_forces_balanced():
     p, box, awake = settled_columns()
     sleeping = Engine(p, box, DAMPED, density=DENSITY, effects=Effects(sleep=True), sleep=PARAMS,
@@ -105,6 +106,7 @@ def rebound_ratio(e, probe, steps):
 
 
 @pytest.mark.physics
+@pytest.mark.long  # CI: the nobody-asleep step equals the awake step, the wake zone, the sleeping resume
 def test_a_sphere_dropped_on_a_sleeping_bed_rebounds_as_on_an_awake_one():
     # the probe lands at 0.14 s, after the bed settled for 0.1 s and slept for 16 ms
     p, box, awake = settled_columns(levels=1, launch=0.69, steps=2500, contact=SOFT)

@@ -122,10 +122,10 @@ def test_every_notebook_has_its_check():
     assert sorted(CHECKS) == [p.name for p in NOTEBOOKS]
 
 
-# Every notebook runs in its FAST mode; in CI the quickstart and the explorer. The study notebook's
-# FAST mode is a small sweep and its collection (tests/sweep runs both in CI), the accuracy notebook's
-# the quick accuracy study (tests/studies/accuracy_test.py in CI).
-LONG: set = {"03-the-study.ipynb", "04-accuracy-vs-cost.ipynb"}
+# Every notebook runs in its FAST mode; in CI the explorer. The quickstart's FAST mode is a tiny run
+# with its frame, figures and movie (tests/sim, tests/viz in CI), the study notebook's a small sweep
+# and its collection (tests/sweep), the accuracy notebook's the quick accuracy study (tests/studies).
+LONG: set = {"01-quickstart.ipynb", "03-the-study.ipynb", "04-accuracy-vs-cost.ipynb"}
 
 
 @pytest.mark.slow

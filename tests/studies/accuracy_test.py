@@ -207,6 +207,7 @@ def test_an_interrupted_variant_continues_from_its_checkpoint(tmp_path, monkeypa
     assert run_state(scene, out) == "done"
 
 
+@pytest.mark.long  # CI: the executor's plumbing with an in-process executor (below)
 def test_variants_run_through_a_sweep_executor_give_the_bits_of_this_process(result, tmp_path, monkeypatch):
     from bladeseg.sweep.executors import LocalExecutor
     monkeypatch.setenv("BLADESEG_CACHE", str(tmp_path / "cache"))
@@ -222,3 +223,48 @@ def test_variants_run_through_a_sweep_executor_give_the_bits_of_this_process(res
     (same,) = [r for r in result.rows if r["label"] == "normal_clamp-true"]
     for key in ("y0", "ycm_last", "ycm_rise_per_pass", "packing_fraction", "max_overlap_over_d_small"):
         assert row[key] == same[key], key
+
+
+class InProcessExecutor:
+    """A sweep executor that runs each spec's scene in this process (no child
+    processes: the plumbing of ``executor=`` without their start-up cost)."""
+    name = "in-process"
+
+    def __init__(self):
+        self.specs = []
+
+    def describe(self):
+        return "this process"
+
+    def run(self, specs, started, finished):
+        from pathlib import Path
+        from bladeseg import config as S
+        from bladeseg.studies.variant import run_here
+        for spec in specs:
+            self.specs.append(spec)
+            started(spec)
+            root = Path(spec["sweep_dir"])
+            run_here(S.Scene.from_toml(root / spec["scene"]), root / spec["dir"])
+            finished({"id": spec["id"], "state": "done", "wall_seconds": 0.0})
+
+
+def test_an_executor_gets_one_spec_per_run_left_and_the_study_measures_what_it_ran(result, tmp_path, monkeypatch):
+    monkeypatch.setenv("BLADESEG_CACHE", str(tmp_path / "cache"))
+    ex, lines = InProcessExecutor(), []
+    part = study.accuracy_study(quick=True, knobs=["tc_over_dt", "normal_clamp"], values={"tc_over_dt": list(TC)},
+                                out=tmp_path / "study", log=lines.append, write=False, only=["tc_over_dt-10"],
+                                executor=ex)
+    (spec,) = ex.specs
+    assert (spec["id"], spec["dir"], spec["passes"], spec["precision"]) == ("tc_over_dt-10", "runs/tc_over_dt-10",
+                                                                           2, "f64")
+    assert (tmp_path / "study" / spec["scene"]).exists()
+    assert "1 runs on this process" in lines and "    tc_over_dt-10: done (0.0 s)" in lines
+    (row,) = part.rows
+    assert row["continued"] == "done"  # the executor ran it; the study only measured it
+    (same,) = [r for r in result.rows if r["label"] == "tc_over_dt-10"]
+    assert row["ycm_last"] == same["ycm_last"] and row["y0"] == same["y0"]
+    # a second time nothing is left for the executor
+    again = InProcessExecutor()
+    study.accuracy_study(quick=True, knobs=["tc_over_dt", "normal_clamp"], values={"tc_over_dt": list(TC)},
+                         out=tmp_path / "study", log=None, write=False, only=["tc_over_dt-10"], executor=again)
+    assert again.specs == []
