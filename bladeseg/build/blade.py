@@ -65,7 +65,8 @@ class BladeLayout:
     def footprint_from_top(self) -> tuple[float, float]:
         """How far [m] the rows reach behind (``<= 0``) and ahead (``>= 0``) of
         the top row: the extent the blade window adds to its margins (both 0 when vertical)."""
-        rel = self.row_offsets() - self.row_offsets()[0]
+        offsets = self.row_offsets()
+        rel = offsets - offsets[0]
         return float(rel.min()), float(rel.max())
 
     def positions(self) -> np.ndarray:

@@ -63,11 +63,11 @@ def engine_inputs(scene) -> EngineInputs:
     effects = Effects(gravity=e.gravity, friction=e.friction, rotation=e.rotation,
                       kinematic=scene.has_wall or scene.has_blade, images=scene.run.dump_every > 0,
                       sleep=e.sleep, revolving=revolving)
-    axis, fastest = None, scene.blade.speed if scene.has_blade else 0.0
-    if revolving:  # blade.speed holds at mid-channel; its outer end is the fastest
+    axis = None
+    if revolving:  # blade.speed holds at mid-channel
         ch = scene.channel
         axis = BladeAxis(ch.cx, ch.cz, ch.r_mid)
-        fastest = scene.blade.speed * ch.r_outer / ch.r_mid
+    fastest = scene.blade_end_speed if scene.has_blade else 0.0
     return EngineInputs(contact=contact, effects=effects, dt=scene.dt, density=scene.bed.density,
                         gravity=(0.0, -scene.gravity, 0.0), skin=scene.numerics.skin,
                         blade_speed=scene.blade.speed, kinematic_speed=fastest,

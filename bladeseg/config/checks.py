@@ -136,10 +136,7 @@ def consistency_errors(scene) -> tuple[list[str], list[str]]:
     errors += species_errors(scene)
     errors += contact_softness_errors(scene)
     errors += sleep_errors(scene)
-    fastest = scene.blade.speed  # the annulus: the blade's outer end moves faster than mid-channel
-    if scene.annulus.enabled:
-        a = scene.annulus
-        fastest *= a.outer_diameter / (0.5 * (a.inner_diameter + a.outer_diameter))
+    fastest = scene.blade_end_speed  # the annulus: the blade's outer end moves faster than mid-channel
     if scene.has_blade and fastest * scene.dt > MAX_BLADE_STEP * d_min:
         errors.append(
             f"numerics.tc_over_dt = {scene.numerics.tc_over_dt:g} with blade.speed = {scene.blade.speed:g} m/s: "

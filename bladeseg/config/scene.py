@@ -254,6 +254,13 @@ class Scene:
         return top + self.headroom
 
     @property
+    def blade_end_speed(self) -> float:
+        """Speed [m/s] of the blade's fastest point: ``blade.speed``; in the
+        annulus its outer end, ``blade.speed r_outer / r_mid`` (the speed holds at mid-channel)."""
+        ch = self.channel
+        return self.blade.speed if ch is None else self.blade.speed * ch.r_outer / ch.r_mid
+
+    @property
     def launch_height(self) -> float:
         """How high [m] a sphere the blade throws can rise: ``(2 v_b)^2 / 2g``
         (it leaves the blade at most at twice the blade's speed), plus one large
