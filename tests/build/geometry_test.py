@@ -84,6 +84,11 @@ def test_annulus_blade_spans_the_channel_and_stands_clear_of_the_bed(ring, ring_
     assert r.min() - 0.5 * d >= ch.r_inner - 1e-12 and r.max() + 0.5 * d <= ch.r_outer + 1e-12
     assert r.max() - r.min() > ring.L_x - 2 * d
     np.testing.assert_allclose(theta, theta[0], atol=1e-12)  # vertical and radial
+    # no bed sphere touches it
+    blade, bed = p.kind == K.BLADE, ~p.is_kinematic
+    gap = np.linalg.norm(p.position[blade][:, None] - p.position[bed][None], axis=2) \
+        - p.radius[blade][:, None] - p.radius[bed][None]
+    assert gap.min() > 0
 
 
 @pytest.mark.parametrize("overrides, needle", [
