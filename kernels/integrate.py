@@ -12,6 +12,11 @@ moved more than half the skin since the last rebuild), ``INVALID_STATE``
 (NaN/inf, or a particle outside 0 <= y <= ly; ``s.bad_index`` then names the
 lowest such particle).
 
+With several replicas (bladeseg.engine.core) the step kernel is the lone
+engine's, unchanged (so each replica gets its lone run's bits on every
+backend); when it asks for a rebuild, :func:`replicas_to_rebuild` finds
+which replicas need one.
+
 With ``s.images`` (the ``images`` switch) each wrap is counted in ``s.image``,
 the image flags: the unwrapped position is ``position + image * box``.
 """
@@ -132,6 +137,29 @@ def step(s: ti.template(), nl: ti.template(), t_next: ti.f64, stale: ti.i32) -> 
     for i in range(s.n):
         advance(i, s, nl, dt, t_next, g, c[4], c[5], sp, stale)
     return s.status[None]
+
+
+@ti.kernel
+def replicas_to_rebuild(s: ti.template(), nl: ti.template()) -> ti.i32:
+    """Sets ``s.replica_status[r]`` to 1 for each replica with a particle past
+    its half skin: the step's own test, redone per replica after a step that
+    asked for a rebuild (the wall never moves; there is no sleep with
+    replicas). Returns how many replicas are marked."""
+    c = s.step_constants[None]
+    for r in range(s.replicas):
+        s.replica_status[r] = 0
+    for i in range(s.n):
+        if s.kind[i] != WALL:
+            allowed = c[4]
+            if s.kind[i] >= FIRST_KINEMATIC:
+                allowed = c[5]
+            moved = minimum_image(s.position[i] - nl.reference[i], s).norm_sqr()
+            if not (moved <= allowed):
+                s.replica_status[s.replica[i]] = 1
+    marked = 0
+    for r in range(s.replicas):
+        marked += s.replica_status[r]
+    return marked
 
 
 @ti.kernel

@@ -22,6 +22,11 @@ its force; a pair with a kinematic partner is stored in the free particle's
 row. ``reverse_slot`` lists, for each free particle, the row slots
 (``owner * capacity + k``) where it is the partner, so it can gather its
 share of the pair forces without atomics, in a fixed order.
+
+Replicas (independent copies of a scene in one set of fields,
+bladeseg.engine.core) occupy fixed index ranges and cell ranges: every
+rebuild kernel works on one replica, particles ``lo..hi-1`` and cells from
+``c_lo``, so a replica is re-sorted exactly when it would be alone.
 """
 import taichi as ti
 
@@ -45,35 +50,36 @@ def cell_id(cx, cy, cz, g: ti.template()):
 
 
 @ti.kernel
-def sort_by_cell(s: ti.template(), g: ti.template()):
-    """perm[new] = old index, particles ordered by cell (stable)."""
-    for c in range(g.cell_count.shape[0]):
+def sort_by_cell(s: ti.template(), g: ti.template(), lo: ti.i32, hi: ti.i32, c_lo: ti.i32):
+    """perm[new] = old index for particles lo..hi-1 (one replica), ordered by
+    cell (stable); the replica's cells are c_lo .. c_lo + g.ncell - 1."""
+    for c in range(c_lo, c_lo + g.ncell):
         g.cell_count[c] = 0
         g.fill[c] = 0
     ti.loop_config(serialize=True)
-    for i in range(s.n):
+    for i in range(lo, hi):
         cx, cy, cz = cell_coords(s.position[i], g)
-        c = cell_id(cx, cy, cz, g)
+        c = c_lo + cell_id(cx, cy, cz, g)
         g.cell_of[i] = c
         g.cell_count[c] += 1
     ti.loop_config(serialize=True)
-    for c in range(g.cell_count.shape[0]):
-        if c == 0:
-            g.cell_start[c] = 0
+    for c in range(c_lo, c_lo + g.ncell):
+        if c == c_lo:
+            g.cell_start[c] = lo
         else:
             g.cell_start[c] = g.cell_start[c - 1] + g.cell_count[c - 1]
     ti.loop_config(serialize=True)
-    for i in range(s.n):
+    for i in range(lo, hi):
         c = g.cell_of[i]
         g.perm[g.cell_start[c] + g.fill[c]] = i
         g.fill[c] += 1
 
 
 @ti.kernel
-def gather_permuted(s: ti.template(), g: ti.template(), nl: ti.template()):
+def gather_permuted(s: ti.template(), g: ti.template(), nl: ti.template(), lo: ti.i32, hi: ti.i32):
     """Copy state into scratch in cell order, and each particle's old row
     (as partner tags, with its history) into the old-row buffers."""
-    for p in range(s.n):
+    for p in range(lo, hi):
         o = g.perm[p]
         for src, tmp in ti.static(s.permuted):
             tmp[p] = src[o]
@@ -85,20 +91,22 @@ def gather_permuted(s: ti.template(), g: ti.template(), nl: ti.template()):
 
 
 @ti.kernel
-def scatter_permuted(s: ti.template()):
-    for p in range(s.n):
+def scatter_permuted(s: ti.template(), lo: ti.i32, hi: ti.i32):
+    for p in range(lo, hi):
         for src, tmp in ti.static(s.permuted):
             src[p] = tmp[p]
 
 
 @ti.kernel
-def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f64, kinematic_margin: ti.f64):
+def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f64, kinematic_margin: ti.f64,
+               lo: ti.i32, hi: ti.i32, c_lo: ti.i32):
     """Half Verlet rows: free particle p lists the free partners q > p and all
     kinematic partners within R_p + R_q + skin; kinematic particles own no
     row, so kinematic pairs (wall-wall, wall-blade, blade-blade) never form.
-    Free-kinematic pairs use ``kinematic_margin`` = (skin + kinematic skin)/2."""
+    Free-kinematic pairs use ``kinematic_margin`` = (skin + kinematic skin)/2.
+    Rows of particles lo..hi-1, partners from the replica's cells (from c_lo)."""
     nl.needed[None] = 0
-    for p in range(s.n):
+    for p in range(lo, hi):
         count = 0
         if s.kind[p] < FIRST_KINEMATIC:
             xp = s.position[p]
@@ -109,7 +117,7 @@ def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f
                     ny = cy + oy
                     if 0 <= ny < g.ncy:
                         for ox in range(g.ox_lo, g.ox_hi + 1):
-                            c = cell_id((cx + ox) % g.ncx, ny, (cz + oz) % g.ncz, g)
+                            c = c_lo + cell_id((cx + ox) % g.ncx, ny, (cz + oz) % g.ncz, g)
                             start = g.cell_start[c]
                             for q in range(start, start + g.cell_count[c]):
                                 if q > p or s.kind[q] >= FIRST_KINEMATIC:
@@ -128,13 +136,13 @@ def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f
 
 
 @ti.kernel
-def build_reverse(s: ti.template(), nl: ti.template()):
-    """For each free particle, the slots of the rows where it is the partner,
-    appended in row order (serial: deterministic gather order)."""
-    for j in range(s.n):
+def build_reverse(s: ti.template(), nl: ti.template(), lo: ti.i32, hi: ti.i32):
+    """For each free particle of lo..hi-1, the slots of the rows where it is
+    the partner, appended in row order (serial: deterministic gather order)."""
+    for j in range(lo, hi):
         nl.reverse_count[j] = 0
     ti.loop_config(serialize=True)
-    for i in range(s.n):
+    for i in range(lo, hi):
         for k in range(nl.count[i]):
             j = nl.index[i, k]
             if s.kind[j] < FIRST_KINEMATIC:
@@ -144,23 +152,23 @@ def build_reverse(s: ti.template(), nl: ti.template()):
                 else:
                     ti.atomic_max(nl.needed[None], m + 1)
                 nl.reverse_count[j] = m + 1
-    for j in range(s.n):
+    for j in range(lo, hi):
         nl.reverse_count[j] = ti.min(nl.reverse_count[j], nl.capacity)
 
 
 @ti.kernel
-def carry_history(s: ti.template(), nl: ti.template()):
+def carry_history(s: ti.template(), nl: ti.template(), lo: ti.i32, hi: ti.i32):
     """Give each new row entry the tangential history its pair had before the
     rebuild, matched by particle tag (periodic wraps and re-ordering are
     harmless). Re-ordering can hand a pair to its other particle: then the
     history moves to that row with its sign flipped (beta_ji = -beta_ij).
     Only entries in contact carry history, so only they are searched."""
     nl.lost[None] = 0
-    for p in range(s.n):
+    for p in range(lo, hi):
         for k in range(nl.count[p]):
             nl.history[p, k] = ti.Vector.zero(nl.history.dtype, 3)
         nl.index_of_tag[s.tag[p]] = p
-    for p in range(s.n):
+    for p in range(lo, hi):
         for ko in range(nl.old_count[p]):
             h = nl.old_history[p, ko]
             if h.norm_sqr() > 0.0:
@@ -181,6 +189,6 @@ def carry_history(s: ti.template(), nl: ti.template()):
 
 
 @ti.kernel
-def set_reference(s: ti.template(), nl: ti.template()):
-    for i in range(s.n):
+def set_reference(s: ti.template(), nl: ti.template(), lo: ti.i32, hi: ti.i32):
+    for i in range(lo, hi):
         nl.reference[i] = s.position[i]

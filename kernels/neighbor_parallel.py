@@ -62,47 +62,49 @@ def write(f: ti.template(), row, k, v):
 
 
 @ti.kernel
-def sort_by_cell(s: ti.template(), g: ti.template()):
-    """perm[new] = old index, particles ordered by cell, ascending index within
-    a cell (the serial kernel's stable order)."""
-    for c in range(g.cell_count.shape[0]):
+def sort_by_cell(s: ti.template(), g: ti.template(), lo: ti.i32, hi: ti.i32, c_lo: ti.i32):
+    """perm[new] = old index for particles lo..hi-1 (one replica, cells from
+    c_lo), ordered by cell, ascending index within a cell (the serial
+    kernel's stable order)."""
+    for c in range(c_lo, c_lo + g.ncell):
         g.cell_count[c] = 0
-    for i in range(s.n):
+    for i in range(lo, hi):
         cx, cy, cz = cell_coords(s.position[i], g)
-        c = cell_id(cx, cy, cz, g)
+        c = c_lo + cell_id(cx, cy, cz, g)
         g.cell_of[i] = c
         g.rank[i] = ti.atomic_add(g.cell_count[c], 1)
-    # exclusive scan, two levels
+    # exclusive scan, two levels, over the replica's cells
     for b in range(g.block_sum.shape[0]):
         total = 0
-        for c in range(b * g.scan_block, ti.min((b + 1) * g.scan_block, g.cell_count.shape[0])):
-            total += g.cell_count[c]
+        for c in range(b * g.scan_block, ti.min((b + 1) * g.scan_block, g.ncell)):
+            total += g.cell_count[c_lo + c]
         g.block_sum[b] = total
     for b in range(g.block_sum.shape[0]):
-        offset = 0
+        offset = lo
         for a in range(b):
             offset += g.block_sum[a]
         g.block_offset[b] = offset
     for b in range(g.block_sum.shape[0]):
         running = g.block_offset[b]
-        for c in range(b * g.scan_block, ti.min((b + 1) * g.scan_block, g.cell_count.shape[0])):
-            g.cell_start[c] = running
-            running += g.cell_count[c]
-    for i in range(s.n):
+        for c in range(b * g.scan_block, ti.min((b + 1) * g.scan_block, g.ncell)):
+            g.cell_start[c_lo + c] = running
+            running += g.cell_count[c_lo + c]
+    for i in range(lo, hi):
         g.perm[g.cell_start[g.cell_of[i]] + g.rank[i]] = i
-    for c in range(g.cell_count.shape[0]):
+    for c in range(c_lo, c_lo + g.ncell):
         sort_segment(g.perm, -1, g.cell_start[c], g.cell_count[c])
 
 
 @ti.kernel
-def build_reverse(s: ti.template(), nl: ti.template()):
+def build_reverse(s: ti.template(), nl: ti.template(), lo: ti.i32, hi: ti.i32):
     """For each free particle, the slots of the rows where it is the partner,
     in ascending slot order (the serial kernel's row order). On overflow the
     kept slots differ from the serial kernel's, but ``needed`` is set and the
     engine grows the rows and rebuilds before anything reads them."""
-    for j in range(s.n):
+    for j in range(lo, hi):
         nl.reverse_count[j] = 0
-    for i, k in ti.ndrange(s.n, nl.capacity):
+    for i0, k in ti.ndrange(hi - lo, nl.capacity):
+        i = lo + i0
         if k < nl.count[i]:
             j = nl.index[i, k]
             if s.kind[j] < FIRST_KINEMATIC:
@@ -111,7 +113,7 @@ def build_reverse(s: ti.template(), nl: ti.template()):
                     nl.reverse_slot[j, m] = i * nl.capacity + k
                 else:
                     ti.atomic_max(nl.needed[None], m + 1)
-    for j in range(s.n):
+    for j in range(lo, hi):
         count = ti.min(nl.reverse_count[j], nl.capacity)
         nl.reverse_count[j] = count
         sort_segment(nl.reverse_slot, j, 0, count)

@@ -21,7 +21,7 @@ import bladeseg.motion as kinematic
 import bladeseg.engine.pool as pool
 import bladeseg.engine.state_io as state_io
 from bladeseg.engine.fields import CellGrid, NeighborRows, ParticleState
-from bladeseg.engine.inputs import validate_inputs
+from bladeseg.engine.inputs import replica_sizes, validate_inputs
 from bladeseg.sleep import SleepParams, blade_path, step_arguments
 from bladeseg.errors import CapacityError, InvalidStateError
 from bladeseg.particles import ParticleArrays
@@ -67,6 +67,11 @@ class Engine:
     parallel_rebuild : bool      sort and reverse lists without serial loops (default: on GPU
                                  backends only); the same bits either way
     blade_axis : BladeAxis       the axis of a revolving blade; required with ``effects.revolving``
+    replicas  : list of int      batched replicas: ``particles`` is that many independent systems
+                                 one after the other, of these sizes, in one box (same shape,
+                                 contact law, dt, skins and blade motion); they never interact,
+                                 step in one kernel launch, and each is rebuilt exactly when it
+                                 would be alone, so each follows its lone run (see :meth:`replica`)
 
     Lists stay valid while every free particle has moved less than skin/2 and
     every kinematic one less than kinematic_skin/2 since the last rebuild:
@@ -82,7 +87,7 @@ class Engine:
                  kinematic_skin: float | None = None, kinematic_speed: float | None = None,
                  neighbor_capacity: int | None = None, step: int = 0, state: dict | None = None,
                  sleep: SleepParams | None = None, parallel_rebuild: bool | None = None,
-                 blade_axis: kinematic.BladeAxis | None = None):
+                 blade_axis: kinematic.BladeAxis | None = None, replicas=None):
         self.rt = runtime.ensure_init()
         # serial loops run on one GPU thread (and Vulkan skips long ones): GPU
         # backends sort in parallel, to the same bits (kernels/neighbor_parallel.py)
@@ -119,12 +124,21 @@ class Engine:
                           r_free + r_kin + 0.5 * (self.skin + self.kinematic_skin))
         self.n = len(particles)
         self.n_free = int(free.sum())
+        self.replica_sizes = replica_sizes(replicas, particles, self.effects)
+        self.replicas = len(self.replica_sizes)
+        edges = np.concatenate([[0], np.cumsum(self.replica_sizes)]).astype(int)
+        self.replica_edges = edges
         self.step_count = int(step)
         self.stats = StepStats()
         # field sets of an earlier engine of this layout come back with their kernels compiled
-        self.state = pool.take(ParticleState.layout(self.n, self.rt.real, self.effects, box, self.contact),
-                               lambda: ParticleState(self.n, self.rt.real, self.effects, box, self.contact))
-        self.grid = pool.take(CellGrid.layout(self.n, box, self.cutoff), lambda: CellGrid(self.n, box, self.cutoff))
+        R = self.replicas
+        self.state = pool.take(ParticleState.layout(self.n, self.rt.real, self.effects, box, self.contact, R),
+                               lambda: ParticleState(self.n, self.rt.real, self.effects, box, self.contact, R))
+        self.grid = pool.take(CellGrid.layout(self.n, box, self.cutoff, R),
+                              lambda: CellGrid(self.n, box, self.cutoff, R))
+        # each replica's particle range and first cell (kernels/neighbor.py)
+        self.spans = [(int(edges[r]), int(edges[r + 1]), r * self.grid.ncell) for r in range(R)]
+        self.replica_rebuilds = np.zeros(R, dtype=np.int64)
         cap = neighbor_capacity or self._estimate_capacity(particles)
         if state is not None:
             cap = int(state["rows.capacity"])
@@ -164,6 +178,8 @@ class Engine:
         s.inv_mass.from_numpy(np.where(kin, 0.0, 1.0 / mass).astype(real))
         s.kind.from_numpy(p.kind)
         s.tag.from_numpy(np.arange(self.n, dtype=np.int32))
+        if self.replicas > 1:
+            s.replica.from_numpy(np.repeat(np.arange(self.replicas, dtype=np.int32), self.replica_sizes))
         # anchors are where kinematic particles stand at t = 0
         t0 = self.time
         anchor = p.position - vel * t0 * kin[:, None]
@@ -194,32 +210,43 @@ class Engine:
     def time(self) -> float:
         return self.step_count * self.dt
 
-    def rebuild(self):
-        """Re-sort particles by cell and rebuild the Verlet rows, carrying history."""
+    def rebuild(self, replicas=None):
+        """Re-sort particles by cell and rebuild the Verlet rows, carrying
+        history: of every replica, or of those listed."""
+        for r in (range(self.replicas) if replicas is None else replicas):
+            self._rebuild_span(*self.spans[r])
+            self.replica_rebuilds[r] += 1
+        self.stale_pairs = True
+        self.stats.rebuilds += 1
+
+    def _rebuild_span(self, lo: int, hi: int, c_lo: int):
         s, g = self.state, self.grid
         sort = knp if self.parallel_rebuild else kn
-        sort.sort_by_cell(s, g)
-        kn.gather_permuted(s, g, self.rows)
-        kn.scatter_permuted(s)
+        sort.sort_by_cell(s, g, lo, hi, c_lo)
+        kn.gather_permuted(s, g, self.rows, lo, hi)
+        kn.scatter_permuted(s, lo, hi)
         while True:
-            kn.build_rows(s, g, self.rows, self.skin, 0.5 * (self.skin + self.kinematic_skin))
+            kn.build_rows(s, g, self.rows, self.skin, 0.5 * (self.skin + self.kinematic_skin), lo, hi, c_lo)
             if int(self.rows.needed[None]) == 0:
-                sort.build_reverse(s, self.rows)
+                sort.build_reverse(s, self.rows, lo, hi)
             needed = int(self.rows.needed[None])
             if needed == 0:
                 break
             self._grow_rows(needed)
         if s.friction:
-            kn.carry_history(s, self.rows)
+            kn.carry_history(s, self.rows, lo, hi)
             lost = int(self.rows.lost[None])
             if lost:
                 raise InvalidStateError(
                     f"step {self.step_count}: {lost} contacts lost their tangential history at a "
                     f"neighbour rebuild (a pair separated by more than the skin in one list "
-                    f"lifetime); the time step is too large for these speeds")
-        kn.set_reference(s, self.rows)
-        self.stale_pairs = True
-        self.stats.rebuilds += 1
+                    f"lifetime){self._in_replica(lo)}; the time step is too large for these speeds")
+        kn.set_reference(s, self.rows, lo, hi)
+
+    def _in_replica(self, index: int) -> str:
+        if self.replicas == 1:
+            return ""
+        return f" in replica {int(np.searchsorted(self.replica_edges, index, side='right')) - 1}"
 
     def _new_rows(self, capacity: int) -> NeighborRows:
         fx, rot = self.effects.friction, self.effects.rotation
@@ -267,7 +294,14 @@ class Engine:
             if status:
                 if StepStatus(status) & StepStatus.INVALID_STATE:
                     self._raise_invalid()
-                self.rebuild()
+                self.rebuild(self._replicas_to_rebuild())
+
+    def _replicas_to_rebuild(self):
+        """None (all) for one replica; else those with a particle past its half
+        skin, or all if round-off let the recheck find none."""
+        if self.replicas == 1 or int(ki.replicas_to_rebuild(self.state, self.rows)) == 0:
+            return None
+        return np.nonzero(self.state.replica_status.to_numpy())[0]
 
     def _raise_invalid(self):
         i = int(self.state.bad_index[None])
@@ -278,10 +312,17 @@ class Engine:
         what = "non-finite (NaN/inf) state" if not all(math.isfinite(c) for c in list(p) + list(v)) \
             else f"left the domain in y (y = {p[1]:.4g} m, allowed 0..{self.box.ly:.4g} m)"
         raise InvalidStateError(
-            f"step {self.step_count} (t = {self.time:.6g} s): particle {tag} ({kind}) has {what}; "
+            f"step {self.step_count} (t = {self.time:.6g} s): particle {tag} ({kind}){self._in_replica(tag)} "
+            f"has {what}; "
             f"position {tuple(round(c, 6) for c in p)}, velocity {tuple(round(c, 4) for c in v)}. "
             f"Usual causes: dt too large for the contact stiffness, overlapping initial positions, "
             f"or a domain top too low")
+
+    def replica(self, r: int) -> ParticleArrays:
+        """Replica r's current state, in its own original order (as its lone run's
+        :meth:`particles`)."""
+        lo, hi = int(self.replica_edges[r]), int(self.replica_edges[r + 1])
+        return self.particles().subset(np.arange(lo, hi))
 
     def set_blade_velocity(self, velocity):
         """Prescribe a new blade velocity from now on (revolving: its speed at

@@ -28,12 +28,23 @@ def place_dense(fb, shape, *fs):
         fb.dense(axes, shape).place(f)
 
 
+def place_rows(fb, n: int, capacity: int, *fs):
+    """Place row fields ``fs`` (indexed [particle, slot]) slot-major: slot k of
+    every particle is contiguous. Rows are mostly empty (a few used slots of
+    tens); slot-major keeps the used ones of neighbouring particles in the
+    same cache lines and pages instead of one page per row, and gives a GPU
+    coalesced loads (adjacent threads, adjacent particles)."""
+    for f in fs:
+        fb.dense(ti.j, capacity).dense(ti.i, n).place(f)
+
+
 @ti.data_oriented
 class ParticleState:
     """Per-particle Taichi fields. Optional fields exist only with their effect."""
 
-    def __init__(self, n: int, real, effects: Effects, box: Box, contact: ContactModel):
+    def __init__(self, n: int, real, effects: Effects, box: Box, contact: ContactModel, replicas: int = 1):
         self.n = int(n)
+        self.replicas = int(replicas)
         self.real = real
         self.friction = effects.friction
         self.rotation = effects.rotation
@@ -80,7 +91,15 @@ class ParticleState:
             self.rest_force = ti.field(vec)
             self.touched = ti.field(ti.i32)
             per_particle += [self.asleep, self.calm_steps, self.rest_force, self.touched]
+        if self.replicas > 1:
+            # which replica each index belongs to (replicas keep their index ranges:
+            # not permuted), and each replica's status bits of the last step
+            self.replica = ti.field(ti.i32)
+            per_particle.append(self.replica)
         place_dense(fb, self.n, *per_particle)
+        if self.replicas > 1:
+            self.replica_status = ti.field(ti.i32)
+            place_dense(fb, self.replicas, self.replica_status)
         permuted = [self.position, self.velocity, self.radius, self.mass, self.inv_mass,
                     self.kind, self.tag, self.anchor, self.prescribed_velocity]
         if self.rotation:
@@ -123,10 +142,10 @@ class ParticleState:
         self.write_constants()
 
     @staticmethod
-    def layout(n: int, real, effects: Effects, box: Box, contact: ContactModel) -> tuple:
+    def layout(n: int, real, effects: Effects, box: Box, contact: ContactModel, replicas: int = 1) -> tuple:
         """What the fields and the kernels compiled for them depend on (bladeseg.engine.pool)."""
         return ("state", int(n), real, effects, float(box.lx), float(box.ly), float(box.lz),
-                bool(contact.normal_clamp), contact.kinematic_mass == "infinite")
+                bool(contact.normal_clamp), contact.kinematic_mass == "infinite", int(replicas))
 
     def write_constants(self):
         """The values the fields hold from their allocation on (again after a reuse)."""
@@ -151,9 +170,11 @@ def like(f):
 
 @ti.data_oriented
 class CellGrid:
-    """Cells at least one cutoff wide; each periodic direction needs >= 2."""
+    """Cells at least one cutoff wide; each periodic direction needs >= 2.
+    With several replicas each has its own ``ncell`` cells, replica r's from
+    ``r * ncell`` on (kernels/neighbor.py)."""
 
-    def __init__(self, n: int, box: Box, cutoff: float):
+    def __init__(self, n: int, box: Box, cutoff: float, replicas: int = 1):
         self.ncx = int(math.floor(box.lx / cutoff))
         self.ncz = int(math.floor(box.lz / cutoff))
         # floor, not ceil: a cell shorter than the cutoff would hide partners two cells away
@@ -171,9 +192,11 @@ class CellGrid:
         self.ox_lo, self.ox_hi = (-1, 1) if self.ncx >= 3 else (0, 1)
         self.oz_lo, self.oz_hi = (-1, 1) if self.ncz >= 3 else (0, 1)
         ncell = self.ncx * self.ncy * self.ncz
+        self.ncell = ncell
+        self.replicas = int(replicas)
         fb = ti.FieldsBuilder()
         self.cell_count, self.cell_start, self.fill = ti.field(ti.i32), ti.field(ti.i32), ti.field(ti.i32)
-        place_dense(fb, ncell, self.cell_count, self.cell_start, self.fill)
+        place_dense(fb, ncell * self.replicas, self.cell_count, self.cell_start, self.fill)
         self.cell_of, self.perm, self.rank = ti.field(ti.i32), ti.field(ti.i32), ti.field(ti.i32)
         place_dense(fb, int(n), self.cell_of, self.perm, self.rank)
         # the parallel sort's two-level scan (kernels/neighbor_parallel.py): blocks of
@@ -188,8 +211,8 @@ class CellGrid:
         self.write_constants()
 
     @staticmethod
-    def layout(n: int, box: Box, cutoff: float) -> tuple:
-        return ("grid", int(n), float(box.lx), float(box.ly), float(box.lz), float(cutoff))
+    def layout(n: int, box: Box, cutoff: float, replicas: int = 1) -> tuple:
+        return ("grid", int(n), float(box.lx), float(box.ly), float(box.lz), float(cutoff), int(replicas))
 
     def write_constants(self):
         self.inv_cell_size[None] = list(self._inv_cell_size)
@@ -221,7 +244,7 @@ class NeighborRows:
             self.history = ti.Vector.field(3, real)
             self.old_history = ti.Vector.field(3, real)
             rows += [self.history, self.old_history]
-        place_dense(fb, (int(n), self.capacity), *rows)
+        place_rows(fb, int(n), self.capacity, *rows)
         self.needed, self.lost = ti.field(ti.i32), ti.field(ti.i32)
         fb.place(self.needed, self.lost)
         self._tree = fb.finalize()

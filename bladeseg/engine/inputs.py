@@ -9,7 +9,7 @@ from bladeseg import kinds as K
 from bladeseg.contact import MIN_STEPS_PER_CONTACT
 from bladeseg.particles import ParticleArrays
 
-__all__ = ["validate_inputs"]
+__all__ = ["validate_inputs", "replica_sizes"]
 
 
 def validate_inputs(engine, p: ParticleArrays, dt, skin):
@@ -45,3 +45,25 @@ def validate_inputs(engine, p: ParticleArrays, dt, skin):
                 f"and stability; use dt <= t_c / 5 (t_c / 50 is the default)")
     if skin is not None and not (np.isfinite(skin) and skin > 0):
         raise ValueError(f"skin must be a positive length, got {skin!r}")
+
+
+def replica_sizes(replicas, p: ParticleArrays, effects) -> list:
+    """The engine's ``replicas`` argument checked: the particle count of each
+    replica, in order, summing to ``len(p)`` (None: one replica of them all)."""
+    if replicas is None:
+        return [len(p)]
+    try:
+        sizes = [int(k) for k in replicas]
+    except (TypeError, ValueError):
+        raise ValueError(f"replicas must be a list of particle counts, got {replicas!r}") from None
+    if not sizes or min(sizes) < 1 or sum(sizes) != len(p):
+        raise ValueError(f"replicas {sizes[:8]}{'...' if len(sizes) > 8 else ''} must be positive particle "
+                         f"counts that add up to the {len(p)} particles given (one block per replica)")
+    if effects.sleep and len(sizes) > 1:
+        raise ValueError("the sleep effect runs one system at a time (its wake zone follows one blade): "
+                         "run replicas without sleep, or each sleeping scene alone")
+    edges = np.concatenate([[0], np.cumsum(sizes)])
+    for r, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
+        if p.is_kinematic[lo:hi].all():
+            raise ValueError(f"replica {r} (particles {lo}..{hi - 1}) has no free particle: nothing to simulate")
+    return sizes

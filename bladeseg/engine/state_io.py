@@ -17,6 +17,7 @@ import numpy as np
 from bladeseg.engine.fields import as_field_dtype
 from bladeseg.sleep import blade_path
 from bladeseg.kernels import neighbor as kn
+from bladeseg.kernels import neighbor_parallel as knp
 from bladeseg.kernels import sleep as ksleep
 
 __all__ = ["state_dict", "load_state_dict", "field_name"]
@@ -83,7 +84,10 @@ def load_state_dict(engine, d: dict):
         if not sleep_saved:
             ksleep.wake_all(s)
     r.needed[None] = 0
-    kn.build_reverse(s, r)
+    # GPU backends: the parallel kernel (Vulkan skips long serial loops)
+    sort = knp if engine.parallel_rebuild else kn
+    for lo, hi, _ in engine.spans:
+        sort.build_reverse(s, r, lo, hi)
     engine.step_count = int(d["step"])
     engine.blade_velocity = np.asarray(d["blade_velocity"], dtype=np.float64)
     if s.sleep:
