@@ -23,8 +23,12 @@ def register(subparsers):
                                     "f64 and f32 on 1 and 2 threads"),
                                    ("bladeseg bench engine --precision f64 --threads 1 --effects-off '' "
                                     "--repeats 1 --profile", "where a step's time goes"),
-                                   ("bladeseg bench engine --arch cuda --scene paper,deep,wide --precision "
-                                    "f64,f32 --effects-off '' --repeats 3 --json", "a GPU, three bed sizes")))
+                                   ("bladeseg bench engine --arch cuda --scene paper,deep --precision f64 "
+                                    "--replicas 1,16,64 --tile 8 --effects-off '' --steps 1000 --repeats 2 "
+                                    "--json", "a GPU: one bed, batches of 16 and 64, the bed tiled to ~1 M"),
+                                   ("bladeseg bench engine --threads 1,2 --replicas 1,2 --processes 2 "
+                                    "--precision f64 --effects-off ''",
+                                    "a batch of two against two processes, one bed each")))
     e.add_argument("--scene", default="paper",
                    help=f"comma list of {', '.join(bench.SCENES)} (each its own table)")
     e.add_argument("--steps", type=int, default=2000, help="timed blade-phase steps per configuration")
@@ -44,6 +48,14 @@ def register(subparsers):
     e.add_argument("--profile", action="store_true",
                    help="after the timed rounds, one profiled run per configuration: the share of the "
                         "pair forces, integration, rebuild and host, and a roofline estimate")
+    e.add_argument("--replicas", default="1",
+                   help="comma list of batch sizes: that many copies of the bed in one batched engine")
+    e.add_argument("--tile", default="1",
+                   help="comma list of tilings N: the settled bed tiled N x N in x and z (N = 8: ~1 M "
+                        "particles from the paper scene), each a configuration of its own")
+    e.add_argument("--processes", default="1",
+                   help="comma list: P > 1 also times P copies of each one-bed configuration running at "
+                        "once, one process each (with --threads 1: a sweep's one bed per core)")
     e.add_argument("--json", action="store_true")
     e.set_defaults(handler=run)
 
@@ -65,8 +77,21 @@ def run(args) -> int:
         raise UsageError("the LAMMPS peer runs the paper and small scenes only: drop --lammps for the others")
     # threads are a CPU setting: a GPU backend runs one configuration per precision
     threads = args.threads.split(",") if args.arch == "cpu" else [""]
+    replicas, tiles = counts("--replicas", args.replicas), counts("--tile", args.tile)
+    processes = counts("--processes", args.processes)
     for scene in scenes:
         bench.bench_engine(scene, args.steps, args.arch, args.precision.split(","), threads,
                            args.effects_off, lammps, args.lammps_configs.split(","), args.set or (),
-                           args.repeats, args.json, args.profile)
+                           args.repeats, args.json, args.profile, replicas, tiles, processes)
     return 0
+
+
+def counts(flag: str, text: str) -> list:
+    """A comma list of positive integers, or a UsageError naming the flag."""
+    try:
+        out = [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        out = []
+    if not out or min(out) < 1:
+        raise UsageError(f"{flag} {text!r}: give a comma list of positive integers, e.g. 1,16,64")
+    return out

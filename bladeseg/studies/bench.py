@@ -10,6 +10,10 @@ since a process holds one Taichi runtime. Throughput counts every particle
 (bed, wall, blade) times steps over the timed loop, compile time excluded.
 With ``--lammps`` the peer LAMMPS GRANULAR setup runs the same scene in the
 same command, alternating with bladeseg, and the ratio is reported.
+``--replicas 1,16,64`` also times batches: that many copies of the bed in
+one batched engine (one launch per step for all); ``--tile 8`` the bed
+tiled 8 x 8 in x and z (about a million particles from the paper scene,
+no new settling). Both are the loads that fill a GPU.
 """
 from __future__ import annotations
 
@@ -61,14 +65,17 @@ def effects_off_overrides(names: str) -> list:
 
 def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", precision: str = "f64",
             threads=None, effects_off: str = "", settle_only: bool = False, overrides=(),
-            profile: bool = False) -> dict:
+            profile: bool = False, replicas: int = 1, tile: int = 1) -> dict:
     """One configuration in this process (its runtime is started here): the
     settled bed (f64, cached), then ``steps`` timed blade-phase steps after 20
     for compilation and warm-up. With ``effects_off`` the same settled bed runs
     with those effects compiled out; with ``settle_only`` only the bed is
     prepared. With ``profile`` the steps run under Taichi's kernel profiler
     instead (:mod:`bladeseg.studies.kernel_time`): the record holds where the
-    time went, and its throughput is the profiled one (slower)."""
+    time went, and its throughput is the profiled one (slower). ``replicas``
+    copies of the settled bed run as one batched engine; ``tile`` > 1 tiles
+    it tile x tile times in the periodic x and z (a bed that many times
+    larger, a blade in each tile along z, no new settling)."""
     from bladeseg import runtime
     runtime.init(arch=arch, precision=precision, threads=threads, kernel_profiler=profile)
     from bladeseg.sim import settle as prepare
@@ -84,6 +91,8 @@ def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", pre
         engine.close()
         engine = prepare.make_engine(sc.with_overrides(effects_off_overrides(effects_off)), particles=p,
                                      blade_moving=True)
+    if replicas > 1 or tile > 1:
+        engine = expanded_engine(sc.with_overrides(effects_off_overrides(effects_off)), engine, replicas, tile)
     engine.step(20)  # compile and warm up
     rebuilds0 = engine.stats.rebuilds
     extra = {}
@@ -96,9 +105,33 @@ def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", pre
     loop = time.perf_counter() - t0
     return dict(**extra, engine="bladeseg", scene=scene_name, arch=arch, precision=precision,
                 threads=threads, effects=str(engine.effects), atoms=engine.n, steps=steps,
+                replicas=replicas, tile=tile,
                 loop_s=loop, steps_per_s=steps / loop, atom_steps_per_s=engine.n * steps / loop,
                 rebuilds=engine.stats.rebuilds - rebuilds0, neighbor_capacity=engine.rows.capacity,
                 contacts=engine.contact_count())
+
+
+def expanded_engine(scene, engine, replicas: int, tile: int):
+    """The settled bed of ``engine`` (closed here) as ``replicas`` identical
+    copies in one batched engine, or tiled ``tile`` x ``tile`` times in x and
+    z. Identical copies do the same work per step as different seeds; their
+    rebuilds fall on the same steps. They start from the settled positions
+    and velocities with no tangential history (a state is one engine's)."""
+    from bladeseg.build.engine_inputs import engine_inputs
+    from bladeseg.engine import Engine
+    from bladeseg.particles import ParticleArrays
+    from bladeseg.space import Box
+    p, box = engine.particles(), engine.box
+    engine.close()
+    if tile > 1:
+        shifts = [(ix * box.lx, 0.0, iz * box.lz) for iz in range(tile) for ix in range(tile)]
+        p = ParticleArrays.concatenate([ParticleArrays(p.position + np.array(d), p.radius, p.kind, p.velocity,
+                                                       p.angular_velocity) for d in shifts])
+        box = Box(box.lx * tile, box.ly, box.lz * tile)
+    inputs = engine_inputs(scene)
+    sizes = [len(p)] * replicas if replicas > 1 else None
+    return Engine(ParticleArrays.concatenate([p] * replicas), box, inputs.contact, replicas=sizes,
+                  **inputs.engine_kwargs(True))
 
 
 def find_lammps_bench() -> Path | None:
@@ -135,20 +168,27 @@ def run_lammps(script: Path, scene_name: str, config: str, steps: int) -> list:
 
 def bench_engine(scene_name="paper", steps=2000, arch="cpu", precisions=("f64", "f32"), threads=("1", "2"),
                  effects_off="friction,rotation", lammps: Path | None = None, lammps_configs=("serial", "mpi2"),
-                 overrides=(), repeats=3, as_json=False, profile=False) -> list:
+                 overrides=(), repeats=3, as_json=False, profile=False, replicas=(1,), tiles=(1,),
+                 processes=(1,)) -> list:
     """Time every configuration (precision x threads, plus ``effects_off`` at
     the first precision and the last thread count) ``repeats`` times, each in
     its own process, alternating with the LAMMPS peer's configurations when
     ``lammps`` (its bench script) is given. Prints a line per run (unless
     ``as_json``) and then the summary table (or, ``as_json``, the runs and the
-    summary as JSON); returns the summary (:func:`summarize`)."""
+    summary as JSON); returns the summary (:func:`summarize`). Each replica
+    count and each tiling is a configuration of its own (a tiled bed runs
+    as one replica). ``processes`` P > 1 runs P copies of a one-bed
+    configuration at once, each in its own process: the sweep's other way
+    of using several cores (their particle-steps over the slowest one's loop)."""
     if overrides and lammps:
         raise ValueError("--set changes the scene; the LAMMPS peer runs only its own scenes: drop --lammps")
     print("preparing the settled bed (cached after the first time)...", file=sys.stderr, flush=True)
     run_worker(WORKER_MODULE, _worker_args(scene_name, steps, arch, overrides, precision="f64", settle_only=True))
-    configs = [(p, t, "") for p in precisions for t in threads]
+    sizes = [(int(r), 1) for r in replicas] + [(1, int(k)) for k in tiles if int(k) > 1]
+    configs = [(p, t, "", r, k, 1) for p in precisions for t in threads for r, k in sizes]
+    configs += [(p, t, "", 1, 1, int(n)) for p in precisions for t in threads for n in processes if int(n) > 1]
     if effects_off:
-        configs.append((precisions[0], threads[-1], effects_off))
+        configs.append((precisions[0], threads[-1], effects_off, 1, 1, 1))
     lammps_cfgs = list(lammps_configs) if lammps else []
     rows = []
     # alternate engines so that drifts of a shared machine hit both alike
@@ -156,9 +196,10 @@ def bench_engine(scene_name="paper", steps=2000, arch="cpu", precisions=("f64", 
         for k in range(max(len(configs), len(lammps_cfgs))):
             records = []
             if k < len(configs):
-                prec, thr, off = configs[k]
-                args = _worker_args(scene_name, steps, arch, overrides, precision=prec, threads=thr, effects_off=off)
-                records.append(run_worker(WORKER_MODULE, args))
+                prec, thr, off, rep, tile, procs = configs[k]
+                args = _worker_args(scene_name, steps, arch, overrides, precision=prec, threads=thr,
+                                    effects_off=off, replicas=rep, tile=tile)
+                records.append(run_concurrently(args, procs))
             if k < len(lammps_cfgs):
                 records += run_lammps(lammps, scene_name, lammps_cfgs[k], steps)
             for rec in records:
@@ -170,8 +211,8 @@ def bench_engine(scene_name="paper", steps=2000, arch="cpu", precisions=("f64", 
     profiles = []
     if profile:  # once per configuration, after the timed rounds (the profiler slows what it measures)
         from bladeseg.studies.kernel_time import profile_table
-        for prec, thr, off in configs:
-            if not off:
+        for prec, thr, off, rep, tile, procs in configs:
+            if not off and rep == 1 and tile == 1 and procs == 1:
                 args = _worker_args(scene_name, steps, arch, overrides, precision=prec, threads=thr, profile=True)
                 profiles.append(run_worker(WORKER_MODULE, args))
     if as_json:
@@ -183,9 +224,26 @@ def bench_engine(scene_name="paper", steps=2000, arch="cpu", precisions=("f64", 
     return summary
 
 
+def run_concurrently(args, processes: int) -> dict:
+    """One configuration's record, or with ``processes`` > 1 that many of its
+    workers started together: particles summed, loop time the slowest's."""
+    if processes == 1:
+        return run_worker(WORKER_MODULE, args)
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(processes) as pool:
+        recs = list(pool.map(lambda _: run_worker(WORKER_MODULE, args), range(processes)))
+    out = dict(recs[0])
+    loop = max(r["loop_s"] for r in recs)
+    atoms = sum(r["atoms"] for r in recs)
+    out.update(processes=processes, atoms=atoms, loop_s=loop, atom_steps_per_s=atoms * out["steps"] / loop,
+               steps_per_s=out["steps"] / loop, rebuilds=sum(r["rebuilds"] for r in recs))
+    return out
+
+
 def _config_key(r):
     if r["engine"] == "bladeseg":
-        return ("bladeseg", r["arch"], r["precision"], r["threads"], r["effects"])
+        return ("bladeseg", r["arch"], r["precision"], r["threads"], r["effects"], r.get("replicas", 1),
+                r.get("tile", 1), r.get("processes", 1))
     return ("LAMMPS", r["pair"], r["config"])
 
 
@@ -215,6 +273,9 @@ def _line(r):
         what = f"bladeseg {r['arch']} {r['precision']} threads={r['threads']} [{r['effects']}]"
         if r.get("scene"):
             what += f" scene={r['scene']}"
+        for key, label in (("replicas", "replicas"), ("tile", "tile"), ("processes", "processes")):
+            if r.get(key, 1) > 1:
+                what += f" {label}={r[key]}"
     else:
         what = f"{r['engine']} {r['pair']} {r['config']}"
     return (f"{what}: {r['atoms']} particles, {r['steps']} steps, {r['loop_s']:.2f} s, "
@@ -222,19 +283,25 @@ def _line(r):
 
 
 def table(rows):
-    lines = ["| engine | configuration | particle-steps/s (median) | range | ratio to best LAMMPS |",
-             "|---|---|---|---|---|"]
+    lines = ["| engine | configuration | particles | particle-steps/s (median) | range | ratio to best LAMMPS |",
+             "|---|---|---|---|---|---|"]
     for r in rows:
         if r["engine"] == "bladeseg":
             cfg = f"{r['arch']}, {r['precision']}" + (f", {r['threads']} thread(s)" if r["arch"] == "cpu" else "")
             if "friction=off" in r["effects"]:
                 cfg += ", friction+rotation off"
+            if r.get("replicas", 1) > 1:
+                cfg += f", {r['replicas']} replicas"
+            if r.get("tile", 1) > 1:
+                cfg += f", tiled {r['tile']}x{r['tile']}"
+            if r.get("processes", 1) > 1:
+                cfg += f", {r['processes']} processes at once"
             name = "bladeseg"
         else:
             cfg, name = f"pair {r['pair']}, {r['config']}", "LAMMPS"
         ratio = f"{r['ratio_to_best_lammps']:.2f}" if "ratio_to_best_lammps" in r else "-"
         spread = f"{r['min_atom_steps_per_s'] / 1e6:.2f}-{r['max_atom_steps_per_s'] / 1e6:.2f} M"
-        lines.append(f"| {name} | {cfg} | {r['atom_steps_per_s'] / 1e6:.2f} M | {spread} | {ratio} |")
+        lines.append(f"| {name} | {cfg} | {r['atoms']} | {r['atom_steps_per_s'] / 1e6:.2f} M | {spread} | {ratio} |")
     return "\n".join(lines)
 
 
@@ -249,9 +316,11 @@ def _worker(argv) -> dict:
     ap.add_argument("--settle-only", action="store_true")
     ap.add_argument("--set", action="append")
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--replicas", type=int, default=1)
+    ap.add_argument("--tile", type=int, default=1)
     a = ap.parse_args(argv)
     return measure(a.scene, a.steps, a.arch, a.precision, a.threads, a.effects_off, a.settle_only, a.set or (),
-                   a.profile)
+                   a.profile, a.replicas, a.tile)
 
 
 if __name__ == "__main__":

@@ -63,3 +63,35 @@ def test_profile_phases_from_record_names():
     got = [phase_of(n, loops) for n in names]
     assert got == ["integration + gather", "pair forces", "step, serial parts", "rebuild", "other kernels",
                    "integration + gather"]
+
+
+def test_bench_batches_tiles_and_processes(tmp_path, monkeypatch):
+    """--replicas, --tile and --processes: each its own configuration, with the
+    particle count it claims (R copies, N x N tiles, P processes summed)."""
+    monkeypatch.setenv("BLADESEG_CACHE", str(tmp_path))
+    cmd = [sys.executable, "-m", "bladeseg", "bench", "engine", "--scene", "small", "--steps", "20", "--repeats", "1",
+           "--precision", "f64", "--threads", "1", "--effects-off", "", "--replicas", "1,3", "--tile", "2",
+           "--processes", "2", "--json"]
+    for kv in QUICK:
+        cmd += ["--set", kv]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    summary = json.loads(out.stdout)["summary"]
+    one = S.estimate_counts(bench.bench_scene("small", QUICK)).total
+    got = {(r["replicas"], r["tile"], r.get("processes", 1)): r for r in summary}
+    assert set(got) == {(1, 1, 1), (3, 1, 1), (1, 2, 1), (1, 1, 2)}
+    assert {k: r["atoms"] for k, r in got.items()} == {(1, 1, 1): one, (3, 1, 1): 3 * one, (1, 2, 1): 4 * one,
+                                                       (1, 1, 2): 2 * one}
+    # identical copies stay identical: a batch of three has three times one copy's contacts
+    # (copies start from the settled positions and velocities, without the lone run's
+    # tangential history, so one copy's count is close to the lone run's, not equal)
+    batch_contacts = got[(3, 1, 1)]["contacts"]
+    assert batch_contacts % 3 == 0
+    assert batch_contacts / 3 == pytest.approx(got[(1, 1, 1)]["contacts"], rel=0.1)
+
+
+@pytest.mark.parametrize("flag, value", [("--replicas", "0"), ("--tile", "two"), ("--processes", "")])
+def test_bench_refuses_bad_counts(flag, value):
+    out = subprocess.run([sys.executable, "-m", "bladeseg", "bench", "engine", flag, value],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and flag in out.stderr and "positive integers" in out.stderr
