@@ -2,7 +2,8 @@
 
 Each pair is evaluated once, by the owner of its half row (kernels/neighbor.py),
 which adds the force to itself and leaves the partner's share (-f, and the
-partner's torque) in the row slot's pair buffer; the partner gathers those
+partner's torque) in the row slot's pair buffer (packed rows, entry
+``row_start[i] + k``: bladeseg.engine.fields.NeighborRows); the partner gathers those
 through its reverse slots in the integration loop. No atomics: summation
 order is fixed, runs are bitwise repeatable with any number of threads, and
 Newton's third law holds exactly.
@@ -70,13 +71,13 @@ def evaluate_pair(i, k, xi, ri, vi, wi, mi, ki, s: ti.template(), nl: ti.templat
             if ti.static(s.rotation):
                 t_own = -ri * n.cross(f_t)
                 t_partner = -rj * n.cross(f_t)
-        nl.pair_force[i, k] = f_pair
+        nl.pair_force[nl.row_start[i] + k] = f_pair
         if ti.static(s.rotation):
-            nl.pair_torque[i, k] = t_partner
+            nl.pair_torque[nl.row_start[i] + k] = t_partner
     else:
-        nl.pair_force[i, k] = ti.Vector.zero(s.real, 3)
+        nl.pair_force[nl.row_start[i] + k] = ti.Vector.zero(s.real, 3)
         if ti.static(s.rotation):
-            nl.pair_torque[i, k] = ti.Vector.zero(s.real, 3)
+            nl.pair_torque[nl.row_start[i] + k] = ti.Vector.zero(s.real, 3)
         if ti.static(s.friction):
             nl.history[i, k] = ti.Vector.zero(s.real, 3)
     return f_pair, t_own
@@ -153,10 +154,10 @@ def sum_sleeper_forces(i, s: ti.template(), nl: ti.template(), dt, stale):
         f = ti.Vector.zero(s.real, 3)
         t = ti.Vector.zero(s.real, 3)
         for k in range(nl.count[i]):
-            f += nl.pair_force[i, k]
+            f += nl.pair_force[nl.row_start[i] + k]
             if ti.static(s.rotation):
                 # the stored share is the partner's -R_j n x f_t; i's own is R_i/R_j of it
-                t += nl.pair_torque[i, k] * (ri / s.radius[nl.index[i, k]])
+                t += nl.pair_torque[nl.row_start[i] + k] * (ri / s.radius[nl.index[i, k]])
         s.force[i] = f
         if ti.static(s.rotation):
             s.torque[i] = t
@@ -170,11 +171,9 @@ def partner_share(j, s: ti.template(), nl: ti.template()):
     t = ti.Vector.zero(s.real, 3)
     for m in range(nl.reverse_count[j]):
         slot = nl.reverse_slot[j, m]
-        i = slot // nl.capacity
-        k = slot - i * nl.capacity
-        f -= nl.pair_force[i, k]
+        f -= nl.pair_force[slot]
         if ti.static(s.rotation):
-            t += nl.pair_torque[i, k]
+            t += nl.pair_torque[slot]
     return f, t
 
 

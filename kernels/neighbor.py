@@ -19,8 +19,8 @@ Objects passed as ``ti.template()``:
 Rows are half lists: a pair of free particles is stored once, in the row of
 the lower index (its owner), which keeps its tangential history and computes
 its force; a pair with a kinematic partner is stored in the free particle's
-row. ``reverse_slot`` lists, for each free particle, the row slots
-(``owner * capacity + k``) where it is the partner, so it can gather its
+row. ``reverse_slot`` lists, for each free particle, the pair-buffer
+entries (``row_start[owner] + k``, packed rows) where it is the partner, so it can gather its
 share of the pair forces without atomics, in a fixed order.
 
 Replicas (independent copies of a scene in one set of fields,
@@ -136,6 +136,18 @@ def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f
 
 
 @ti.kernel
+def row_starts(s: ti.template(), nl: ti.template(), lo: ti.i32, hi: ti.i32):
+    """Packed rows of particles lo..hi-1, one after another from entry
+    ``lo * capacity`` (a replica's own region), serially."""
+    ti.loop_config(serialize=True)
+    for i in range(lo, hi):
+        if i == lo:
+            nl.row_start[i] = lo * nl.capacity
+        else:
+            nl.row_start[i] = nl.row_start[i - 1] + nl.count[i - 1]
+
+
+@ti.kernel
 def build_reverse(s: ti.template(), nl: ti.template(), lo: ti.i32, hi: ti.i32):
     """For each free particle of lo..hi-1, the slots of the rows where it is
     the partner, appended in row order (serial: deterministic gather order)."""
@@ -148,7 +160,7 @@ def build_reverse(s: ti.template(), nl: ti.template(), lo: ti.i32, hi: ti.i32):
             if s.kind[j] < FIRST_KINEMATIC:
                 m = nl.reverse_count[j]
                 if m < nl.capacity:
-                    nl.reverse_slot[j, m] = i * nl.capacity + k
+                    nl.reverse_slot[j, m] = nl.row_start[i] + k
                 else:
                     ti.atomic_max(nl.needed[None], m + 1)
                 nl.reverse_count[j] = m + 1

@@ -96,6 +96,28 @@ def sort_by_cell(s: ti.template(), g: ti.template(), lo: ti.i32, hi: ti.i32, c_l
 
 
 @ti.kernel
+def row_starts(s: ti.template(), nl: ti.template(), lo: ti.i32, hi: ti.i32):
+    """The serial kernel's packed row starts (kernels/neighbor.py), by the
+    same two-level scan as the cell starts, over blocks of ``nl.scan_block`` rows."""
+    blocks = (hi - lo + nl.scan_block - 1) // nl.scan_block
+    for b in range(blocks):
+        total = 0
+        for i in range(lo + b * nl.scan_block, ti.min(lo + (b + 1) * nl.scan_block, hi)):
+            total += nl.count[i]
+        nl.block_sum[b] = total
+    for b in range(blocks):
+        offset = lo * nl.capacity
+        for a in range(b):
+            offset += nl.block_sum[a]
+        nl.block_offset[b] = offset
+    for b in range(blocks):
+        running = nl.block_offset[b]
+        for i in range(lo + b * nl.scan_block, ti.min(lo + (b + 1) * nl.scan_block, hi)):
+            nl.row_start[i] = running
+            running += nl.count[i]
+
+
+@ti.kernel
 def build_reverse(s: ti.template(), nl: ti.template(), lo: ti.i32, hi: ti.i32):
     """For each free particle, the slots of the rows where it is the partner,
     in ascending slot order (the serial kernel's row order). On overflow the
@@ -110,7 +132,7 @@ def build_reverse(s: ti.template(), nl: ti.template(), lo: ti.i32, hi: ti.i32):
             if s.kind[j] < FIRST_KINEMATIC:
                 m = ti.atomic_add(nl.reverse_count[j], 1)
                 if m < nl.capacity:
-                    nl.reverse_slot[j, m] = i * nl.capacity + k
+                    nl.reverse_slot[j, m] = nl.row_start[i] + k
                 else:
                     ti.atomic_max(nl.needed[None], m + 1)
     for j in range(lo, hi):

@@ -228,6 +228,7 @@ class Engine:
         while True:
             kn.build_rows(s, g, self.rows, self.skin, 0.5 * (self.skin + self.kinematic_skin), lo, hi, c_lo)
             if int(self.rows.needed[None]) == 0:
+                sort.row_starts(s, self.rows, lo, hi)
                 sort.build_reverse(s, self.rows, lo, hi)
             needed = int(self.rows.needed[None])
             if needed == 0:

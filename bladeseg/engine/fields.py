@@ -223,7 +223,14 @@ class CellGrid:
 
 @ti.data_oriented
 class NeighborRows:
-    """Verlet rows with an explicit capacity (partners per particle)."""
+    """Verlet rows with an explicit capacity (partners per particle).
+
+    The pair buffers (``pair_force``, ``pair_torque``: the partner's share of
+    each pair) are packed: row i's slot k is entry ``row_start[i] + k``, rows
+    one after another, so a particle's gather through ``reverse_slot`` (which
+    holds those entries) reads a few hundred kilobytes of neighbouring rows
+    instead of lines spread over ``capacity`` slot arrays. ``row_start`` is
+    laid out at each rebuild; replica r's rows start at ``lo * capacity``."""
 
     def __init__(self, n: int, capacity: int, real, friction: bool, rotation: bool):
         self.capacity = int(capacity)
@@ -234,12 +241,20 @@ class NeighborRows:
         self.reverse_count, self.index_of_tag = ti.field(ti.i32), ti.field(ti.i32)
         self.reference = ti.Vector.field(3, ti.f64)
         place_dense(fb, int(n), self.count, self.old_count, self.reverse_count, self.index_of_tag, self.reference)
+        self.row_start = ti.field(ti.i32)
+        place_dense(fb, int(n), self.row_start)
         self.index, self.old_tag, self.reverse_slot = ti.field(ti.i32), ti.field(ti.i32), ti.field(ti.i32)
+        rows = [self.index, self.old_tag, self.reverse_slot]
         self.pair_force = ti.Vector.field(3, real)
-        rows = [self.index, self.old_tag, self.reverse_slot, self.pair_force]
+        packed = [self.pair_force]
         if rotation:
             self.pair_torque = ti.Vector.field(3, real)
-            rows.append(self.pair_torque)
+            packed.append(self.pair_torque)
+        place_dense(fb, int(n) * self.capacity, *packed)
+        # the parallel layout of row_start (kernels/neighbor_parallel.py): blocks of ~sqrt(n) rows
+        self.scan_block = max(1, math.isqrt(max(int(n), 1) - 1) + 1)
+        self.block_sum, self.block_offset = ti.field(ti.i32), ti.field(ti.i32)
+        place_dense(fb, -(-int(n) // self.scan_block), self.block_sum, self.block_offset)
         if friction:
             self.history = ti.Vector.field(3, real)
             self.old_history = ti.Vector.field(3, real)

@@ -40,6 +40,21 @@ def _row_names(engine) -> list:
     return names
 
 
+def packed(engine, buffer, count):
+    """A saved pair buffer in the packed layout (bladeseg.engine.fields.NeighborRows);
+    states saved before packing hold it as (n, capacity, 3) rows."""
+    buffer = np.asarray(buffer)
+    if buffer.ndim == 2:
+        return buffer
+    out = np.zeros((buffer.shape[0] * buffer.shape[1], 3), dtype=buffer.dtype)
+    for lo, hi, _ in engine.spans:
+        start = lo * buffer.shape[1]
+        for i in range(lo, hi):
+            out[start:start + count[i]] = buffer[i, :count[i]]
+            start += count[i]
+    return out
+
+
 def state_dict(engine) -> dict:
     s, r = engine.state, engine.rows
     out = {"step": np.int64(engine.step_count), "dt": np.float64(engine.dt),
@@ -75,7 +90,7 @@ def load_state_dict(engine, d: dict):
         key = "rows." + name
         if name.startswith("pair_"):
             if key in d and sleep_saved:
-                f.from_numpy(as_field_dtype(f, d[key]))
+                f.from_numpy(as_field_dtype(f, packed(engine, d[key], d["rows.count"])))
                 engine.stale_pairs = False
             continue
         f.from_numpy(as_field_dtype(f, d[key]))
@@ -87,6 +102,7 @@ def load_state_dict(engine, d: dict):
     # GPU backends: the parallel kernel (Vulkan skips long serial loops)
     sort = knp if engine.parallel_rebuild else kn
     for lo, hi, _ in engine.spans:
+        sort.row_starts(s, r, lo, hi)
         sort.build_reverse(s, r, lo, hi)
     engine.step_count = int(d["step"])
     engine.blade_velocity = np.asarray(d["blade_velocity"], dtype=np.float64)

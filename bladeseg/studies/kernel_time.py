@@ -58,18 +58,19 @@ def _bytes(f) -> int:
 def streamed_bytes_per_step(engine) -> float:
     """The least a step moves: each per-particle field it touches once (read,
     or read and written: twice), each row field over the used slots of each
-    row in whole 64-byte lines (rows are ``capacity`` slots apart, so a row's
-    slots never share a line with the next row's)."""
+    row in whole 64-byte lines (a row's slots lie in ``capacity`` slot-major
+    arrays: a conservative count), the packed pair buffers over their used
+    entries."""
     s, nl = engine.state, engine.rows
     reads = [s.position, s.velocity, s.radius, s.mass, s.inv_mass, s.kind, s.anchor, s.prescribed_velocity,
              nl.count, nl.reverse_count, nl.reference]
     writes = [s.force, s.velocity, s.position]
-    rows_read, rows_write = [nl.index, nl.reverse_slot, nl.pair_force], [nl.pair_force]
+    rows_read, rows_write = [nl.index, nl.reverse_slot], []
+    packed = [nl.pair_force]
     if s.rotation:
         reads += [s.angular_velocity, s.inv_inertia]
         writes += [s.torque, s.angular_velocity]
-        rows_read.append(nl.pair_torque)
-        rows_write.append(nl.pair_torque)
+        packed.append(nl.pair_torque)
     if s.friction:
         rows_read.append(nl.history)
         rows_write.append(nl.history)
@@ -77,6 +78,8 @@ def streamed_bytes_per_step(engine) -> float:
     counts = nl.count.to_numpy().astype(float)
     lines = lambda f: np.ceil(counts * _bytes(f) / 64.0).sum() * 64.0  # noqa: E731
     rows = sum(lines(f) for f in rows_read) + sum(lines(f) for f in rows_write)
+    # packed pair buffers: written once by the pair loop, read once by the gather
+    rows += 2 * sum(counts.sum() * _bytes(f) for f in packed)
     return per_particle * engine.n + rows
 
 
