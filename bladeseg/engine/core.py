@@ -19,17 +19,16 @@ from bladeseg.contact import ContactModel
 from bladeseg.effects import Effects
 import bladeseg.motion as kinematic
 import bladeseg.engine.pool as pool
+import bladeseg.engine.rebuild as rebuilding
 import bladeseg.engine.state_io as state_io
-from bladeseg.engine.fields import CellGrid, NeighborRows, ParticleState
+from bladeseg.engine.fields import CellGrid, ParticleState
 from bladeseg.engine.inputs import replica_sizes, validate_inputs
 from bladeseg.sleep import SleepParams, blade_path, step_arguments
-from bladeseg.errors import CapacityError, InvalidStateError
+from bladeseg.errors import InvalidStateError
 from bladeseg.particles import ParticleArrays
 from bladeseg.space import Box
 from bladeseg.kernels import forces as kf
 from bladeseg.kernels import integrate as ki
-from bladeseg.kernels import neighbor as kn
-from bladeseg.kernels import neighbor_parallel as knp
 from bladeseg.kernels import sleep as ksleep
 from bladeseg.kernels.status import StepStatus
 
@@ -142,7 +141,7 @@ class Engine:
         cap = neighbor_capacity or self._estimate_capacity(particles)
         if state is not None:
             cap = int(state["rows.capacity"])
-        self.rows = self._new_rows(cap)
+        self.rows = rebuilding.new_rows(self, cap)
         self.state.step_constants[None] = [self.dt, *self.gravity, (0.5 * self.skin) ** 2,
                                            (0.5 * self.kinematic_skin) ** 2]
         self._load(particles)
@@ -212,72 +211,8 @@ class Engine:
 
     def rebuild(self, replicas=None):
         """Re-sort particles by cell and rebuild the Verlet rows, carrying
-        history: of every replica, or of those listed."""
-        for r in (range(self.replicas) if replicas is None else replicas):
-            self._rebuild_span(*self.spans[r])
-            self.replica_rebuilds[r] += 1
-        self.stale_pairs = True
-        self.stats.rebuilds += 1
-
-    def _rebuild_span(self, lo: int, hi: int, c_lo: int):
-        s, g = self.state, self.grid
-        sort = knp if self.parallel_rebuild else kn
-        sort.sort_by_cell(s, g, lo, hi, c_lo)
-        kn.gather_permuted(s, g, self.rows, lo, hi)
-        kn.scatter_permuted(s, lo, hi)
-        while True:
-            kn.build_rows(s, g, self.rows, self.skin, 0.5 * (self.skin + self.kinematic_skin), lo, hi, c_lo)
-            if int(self.rows.needed[None]) == 0:
-                sort.row_starts(s, self.rows, lo, hi)
-                sort.build_reverse(s, self.rows, lo, hi)
-            needed = int(self.rows.needed[None])
-            if needed == 0:
-                break
-            self._grow_rows(needed)
-        if s.friction:
-            kn.carry_history(s, self.rows, lo, hi)
-            lost = int(self.rows.lost[None])
-            if lost:
-                raise InvalidStateError(
-                    f"step {self.step_count}: {lost} contacts lost their tangential history at a "
-                    f"neighbour rebuild (a pair separated by more than the skin in one list "
-                    f"lifetime){self._in_replica(lo)}; the time step is too large for these speeds")
-        kn.set_reference(s, self.rows, lo, hi)
-
-    def _in_replica(self, index: int) -> str:
-        if self.replicas == 1:
-            return ""
-        return f" in replica {int(np.searchsorted(self.replica_edges, index, side='right')) - 1}"
-
-    def _new_rows(self, capacity: int) -> NeighborRows:
-        fx, rot = self.effects.friction, self.effects.rotation
-        return pool.take(NeighborRows.layout(self.n, capacity, self.rt.real, fx, rot),
-                         lambda: NeighborRows(self.n, capacity, self.rt.real, fx, rot))
-
-    def _grow_rows(self, needed: int):
-        new_cap = int(math.ceil(needed * 1.25)) + 2
-        if new_cap > self.MAX_CAPACITY:
-            raise CapacityError(
-                f"a particle has {needed} neighbours within reach, more than the limit of "
-                f"{self.MAX_CAPACITY}; reduce the size ratio or the skin (neighbor_capacity knob)")
-        old = self.rows
-        keep = {"old_count": old.old_count.to_numpy(), "old_tag": old.old_tag.to_numpy(),
-                "reference": old.reference.to_numpy()}
-        if self.effects.friction:
-            keep["old_history"] = old.old_history.to_numpy()
-        pool.give(old)
-        rows = self._new_rows(new_cap)
-        rows.old_count.from_numpy(keep["old_count"])
-        rows.reference.from_numpy(keep["reference"])
-        pad = np.zeros((self.n, new_cap), dtype=np.int32)
-        pad[:, :old.capacity] = keep["old_tag"]
-        rows.old_tag.from_numpy(pad)
-        if self.effects.friction:
-            padh = np.zeros((self.n, new_cap, 3), dtype=keep["old_history"].dtype)
-            padh[:, :old.capacity] = keep["old_history"]
-            rows.old_history.from_numpy(padh)
-        self.rows = rows
-        self.stats.capacity_growths += 1
+        history: of every replica, or of those listed (bladeseg.engine.rebuild)."""
+        rebuilding.rebuild(self, replicas)
 
     def step(self, n: int = 1):
         """Advance n steps."""
@@ -295,14 +230,7 @@ class Engine:
             if status:
                 if StepStatus(status) & StepStatus.INVALID_STATE:
                     self._raise_invalid()
-                self.rebuild(self._replicas_to_rebuild())
-
-    def _replicas_to_rebuild(self):
-        """None (all) for one replica; else those with a particle past its half
-        skin, or all if round-off let the recheck find none."""
-        if self.replicas == 1 or int(ki.replicas_to_rebuild(self.state, self.rows)) == 0:
-            return None
-        return np.nonzero(self.state.replica_status.to_numpy())[0]
+                self.rebuild(rebuilding.replicas_to_rebuild(self))
 
     def _raise_invalid(self):
         i = int(self.state.bad_index[None])
@@ -313,7 +241,7 @@ class Engine:
         what = "non-finite (NaN/inf) state" if not all(math.isfinite(c) for c in list(p) + list(v)) \
             else f"left the domain in y (y = {p[1]:.4g} m, allowed 0..{self.box.ly:.4g} m)"
         raise InvalidStateError(
-            f"step {self.step_count} (t = {self.time:.6g} s): particle {tag} ({kind}){self._in_replica(tag)} "
+            f"step {self.step_count} (t = {self.time:.6g} s): particle {tag} ({kind}){rebuilding.in_replica(self, tag)} "
             f"has {what}; "
             f"position {tuple(round(c, 6) for c in p)}, velocity {tuple(round(c, 4) for c in v)}. "
             f"Usual causes: dt too large for the contact stiffness, overlapping initial positions, "

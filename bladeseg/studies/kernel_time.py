@@ -16,8 +16,8 @@ import time
 
 import numpy as np
 
-REBUILD_KERNELS = ("sort_by_cell", "gather_permuted", "scatter_permuted", "build_rows", "build_reverse",
-                   "carry_history", "set_reference")
+REBUILD_KERNELS = ("sort_by_cell", "gather_permuted", "scatter_permuted", "build_rows", "row_starts",
+                   "build_reverse", "carry_history", "set_reference", "replicas_to_rebuild")
 PHASES = ("pair forces", "integration + gather", "step, serial parts", "rebuild", "other kernels", "host")
 
 

@@ -66,17 +66,19 @@ def assert_same_bits(a, b, what):
 
 
 @pytest.mark.skipif(runtime.ensure_init().arch != "cpu", reason="the CPU's bits (see docs/performance.md for Vulkan)")
-@pytest.mark.parametrize("parallel", [False, True], ids=["serial-rebuild", "parallel-rebuild"])
-def test_each_replica_follows_its_lone_run_bit_for_bit(parallel):
+@pytest.mark.parametrize("parallel, capacity", [(False, None), (True, None), (False, 2)],
+                         ids=["serial-rebuild", "parallel-rebuild", "rows-grow"])
+def test_each_replica_follows_its_lone_run_bit_for_bit(parallel, capacity):
     """Three settling piles (free-free and free-wall pairs, friction history,
     ~30 rebuilds each at different steps), batched in two orders, against
     each run alone: positions, velocities, spins, histories and rebuild
-    counts identical."""
+    counts identical. ``capacity=2`` makes the rows overflow: a batch grows
+    them while rebuilding one replica and must keep the others' rows."""
     ps, box = piles()
-    lone = [alone(p, box, parallel_rebuild=parallel) for p in ps]
+    lone = [alone(p, box, parallel_rebuild=parallel, neighbor_capacity=capacity) for p in ps]
     assert min(r["rebuilds"] for r in lone) > 3, "the runs must rebuild, or per-replica rebuilds are not tested"
     for order in ((0, 1, 2), (2, 0, 1)):
-        got = batched(ps, box, order, parallel_rebuild=parallel)
+        got = batched(ps, box, order, parallel_rebuild=parallel, neighbor_capacity=capacity)
         for i in range(len(ps)):
             assert_same_bits(lone[i], got[i], f"replica of seed {SEEDS[i]} in batch order {order}")
 
