@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 from bladeseg.cli.common import UsageError, help_handler
@@ -79,10 +80,12 @@ def run(args) -> int:
     threads = args.threads.split(",") if args.arch == "cpu" else [""]
     replicas, tiles = counts("--replicas", args.replicas), counts("--tile", args.tile)
     processes = counts("--processes", args.processes)
-    for scene in scenes:
-        bench.bench_engine(scene, args.steps, args.arch, args.precision.split(","), threads,
-                           args.effects_off, lammps, args.lammps_configs.split(","), args.set or (),
-                           args.repeats, args.json, args.profile, replicas, tiles, processes)
+    results = [bench.bench_engine(scene, args.steps, args.arch, args.precision.split(","), threads,
+                                  args.effects_off, lammps, args.lammps_configs.split(","), args.set or (),
+                                  args.repeats, args.json, args.profile, replicas, tiles, processes)
+               for scene in scenes]
+    if args.json:  # one document: a scene's results, or {"scenes": [...]} for several
+        print(json.dumps(results[0] if len(results) == 1 else {"scenes": results}, indent=1))
     return 0
 
 

@@ -120,18 +120,25 @@ def expanded_engine(scene, engine, replicas: int, tile: int):
     from bladeseg.build.engine_inputs import engine_inputs
     from bladeseg.engine import Engine
     from bladeseg.particles import ParticleArrays
-    from bladeseg.space import Box
     p, box = engine.particles(), engine.box
     engine.close()
     if tile > 1:
-        shifts = [(ix * box.lx, 0.0, iz * box.lz) for iz in range(tile) for ix in range(tile)]
-        p = ParticleArrays.concatenate([ParticleArrays(p.position + np.array(d), p.radius, p.kind, p.velocity,
-                                                       p.angular_velocity) for d in shifts])
-        box = Box(box.lx * tile, box.ly, box.lz * tile)
+        p, box = tiled(p, box, tile)
     inputs = engine_inputs(scene)
     sizes = [len(p)] * replicas if replicas > 1 else None
     return Engine(ParticleArrays.concatenate([p] * replicas), box, inputs.contact, replicas=sizes,
                   **inputs.engine_kwargs(True))
+
+
+def tiled(p, box, tile: int):
+    """Particles ``p`` in the periodic ``box`` repeated ``tile`` x ``tile`` times in
+    x and z, and the box that holds them: the same periodic bed, larger."""
+    from bladeseg.particles import ParticleArrays
+    from bladeseg.space import Box
+    shifts = [(ix * box.lx, 0.0, iz * box.lz) for iz in range(tile) for ix in range(tile)]
+    copies = [ParticleArrays(p.position + np.array(d), p.radius, p.kind, p.velocity, p.angular_velocity)
+              for d in shifts]
+    return ParticleArrays.concatenate(copies), Box(box.lx * tile, box.ly, box.lz * tile)
 
 
 def find_lammps_bench() -> Path | None:
@@ -174,8 +181,8 @@ def bench_engine(scene_name="paper", steps=2000, arch="cpu", precisions=("f64", 
     the first precision and the last thread count) ``repeats`` times, each in
     its own process, alternating with the LAMMPS peer's configurations when
     ``lammps`` (its bench script) is given. Prints a line per run (unless
-    ``as_json``) and then the summary table (or, ``as_json``, the runs and the
-    summary as JSON); returns the summary (:func:`summarize`). Each replica
+    ``as_json``) and then the summary table; returns the runs, the summary
+    (:func:`summarize`) and the profiles (the command prints them as JSON). Each replica
     count and each tiling is a configuration of its own (a tiled bed runs
     as one replica). ``processes`` P > 1 runs P copies of a one-bed
     configuration at once, each in its own process: the sweep's other way
@@ -215,13 +222,11 @@ def bench_engine(scene_name="paper", steps=2000, arch="cpu", precisions=("f64", 
             if not off and rep == 1 and tile == 1 and procs == 1:
                 args = _worker_args(scene_name, steps, arch, overrides, precision=prec, threads=thr, profile=True)
                 profiles.append(run_worker(WORKER_MODULE, args))
-    if as_json:
-        print(json.dumps({"runs": rows, "summary": summary, "profiles": profiles}, indent=1))
-    else:
+    if not as_json:
         print(table(summary))
         for rec in profiles:
             print("\n" + profile_table(rec))
-    return summary
+    return {"scene": scene_name, "runs": rows, "summary": summary, "profiles": profiles}
 
 
 def run_concurrently(args, processes: int) -> dict:

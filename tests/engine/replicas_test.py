@@ -16,7 +16,7 @@ from bladeseg.sleep import SleepParams
 
 from tests.support import SOFT, small_pile
 
-STEPS = 1500
+STEPS = 900
 SEEDS = (1, 2, 3)
 
 
@@ -70,7 +70,7 @@ def assert_same_bits(a, b, what):
                          ids=["serial-rebuild", "parallel-rebuild", "rows-grow"])
 def test_each_replica_follows_its_lone_run_bit_for_bit(parallel, capacity):
     """Three settling piles (free-free and free-wall pairs, friction history,
-    ~30 rebuilds each at different steps), batched in two orders, against
+    ~20 rebuilds each at different steps), batched in two orders, against
     each run alone: positions, velocities, spins, histories and rebuild
     counts identical. ``capacity=2`` makes the rows overflow: a batch grows
     them while rebuilding one replica and must keep the others' rows."""

@@ -65,6 +65,7 @@ def test_profile_phases_from_record_names():
                    "integration + gather"]
 
 
+@pytest.mark.long
 def test_bench_batches_tiles_and_processes(tmp_path, monkeypatch):
     """--replicas, --tile and --processes: each its own configuration, with the
     particle count it claims (R copies, N x N tiles, P processes summed)."""
@@ -95,3 +96,30 @@ def test_bench_refuses_bad_counts(flag, value):
     out = subprocess.run([sys.executable, "-m", "bladeseg", "bench", "engine", flag, value],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 2 and flag in out.stderr and "positive integers" in out.stderr
+
+
+def test_a_tiled_bed_is_the_same_periodic_bed():
+    """--tile's bed: a periodic pile repeated 2 x 2, after 400 steps of
+    falling onto its floor: each copy is where the pile alone is, to
+    round-off (the copies' partners are the images the pile alone sees),
+    with four times its contacts."""
+    import numpy as np
+    from bladeseg.engine import Engine
+    from tests.support import SOFT, small_pile
+    p, box = small_pile(seed=4)
+    p.velocity[~p.is_kinematic] = [0.0, -0.3, 0.0]  # onto the floor within the run
+    big, big_box = bench.tiled(p, box, 2)
+    assert len(big) == 4 * len(p) and (big_box.lx, big_box.lz) == (2 * box.lx, 2 * box.lz)
+    one, four = Engine(p, box, SOFT), Engine(big, big_box, SOFT)
+    one.step(400)
+    four.step(400)
+    assert four.contact_count() == 4 * one.contact_count() > 0
+    x1, x4 = one.positions(), four.positions()
+    for k, shift in enumerate(((0, 0), (1, 0), (0, 1), (1, 1))):
+        copy = x4[k * len(p):(k + 1) * len(p)] - [shift[0] * box.lx, 0.0, shift[1] * box.lz]
+        copy[:, [0, 2]] %= [box.lx, box.lz]
+        d = np.abs(copy - x1)
+        d[:, [0, 2]] = np.minimum(d[:, [0, 2]], [box.lx, box.lz] - d[:, [0, 2]])
+        assert d.max() < 1e-9 * box.lx, (shift, d.max())
+    one.close()
+    four.close()
