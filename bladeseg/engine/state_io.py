@@ -64,7 +64,20 @@ def state_dict(engine) -> dict:
         out["state." + field_name(s, src)] = src.to_numpy()
     for name in _row_names(engine):
         out["rows." + name] = getattr(r, name).to_numpy()
+        if name.startswith("pair_"):
+            # only the rows' entries mean anything; the rest holds what earlier
+            # layouts left there, which the next step never reads
+            out["rows." + name][~_used_entries(r)] = 0
     return out
+
+
+def _used_entries(rows) -> np.ndarray:
+    """Which entries of the packed pair buffers belong to a row now."""
+    start, count = rows.row_start.to_numpy(), rows.count.to_numpy()
+    marks = np.zeros(rows.pair_force.shape[0] + 1, dtype=np.int64)
+    np.add.at(marks, start, 1)
+    np.add.at(marks, start + count, -1)
+    return np.cumsum(marks)[:-1] > 0
 
 
 def load_state_dict(engine, d: dict):

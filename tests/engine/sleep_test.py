@@ -210,7 +210,22 @@ def test_sleeping_state_resumes_bit_for_bit():
     sa, sb = a.state_dict(), b.state_dict()
     assert sorted(sa) == sorted(sb)
     assert [k for k in sa if not np.array_equal(sa[k], sb[k])] == []
-    a.close(), b.close()
+    b.close()
+    # a state saved before the pair buffers were packed holds them as (n, capacity, 3)
+    # rows; it loads into the packed layout and resumes the same
+    old = dict(saved)
+    count, cap = saved["rows.count"], int(saved["rows.capacity"])
+    for key in ("rows.pair_force", "rows.pair_torque"):
+        rows = np.zeros((len(count), cap, 3), dtype=saved[key].dtype)
+        starts = np.concatenate([[0], np.cumsum(count)[:-1]])
+        for i in np.nonzero(count)[0]:
+            rows[i, :count[i]] = saved[key][starts[i]:starts[i] + count[i]]
+        old[key] = rows
+    c = make_engine(scene, state=old, blade_moving=True)
+    c.step(600)
+    sc = c.state_dict()
+    assert [k for k in sa if not np.array_equal(sa[k], sc[k])] == []
+    a.close(), c.close()
 
 
 def test_scene_checks_and_the_settled_bed_cache_ignore_nothing_else():
