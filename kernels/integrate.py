@@ -140,11 +140,11 @@ def step(s: ti.template(), nl: ti.template(), t_next: ti.f64, stale: ti.i32) -> 
 
 
 @ti.kernel
-def replicas_to_rebuild(s: ti.template(), nl: ti.template()) -> ti.i32:
+def replicas_to_rebuild(s: ti.template(), nl: ti.template()):
     """Sets ``s.replica_status[r]`` to 1 for each replica with a particle past
-    its half skin: the step's own test, redone per replica after a step that
-    asked for a rebuild (the wall never moves; there is no sleep with
-    replicas). Returns how many replicas are marked."""
+    its half skin, else 0: the step's own test (:func:`advance`), redone per
+    replica after a step that asked for a rebuild (the wall never moves;
+    there is no sleep with replicas)."""
     c = s.step_constants[None]
     for r in range(s.replicas):
         s.replica_status[r] = 0
@@ -156,10 +156,6 @@ def replicas_to_rebuild(s: ti.template(), nl: ti.template()) -> ti.i32:
             moved = minimum_image(s.position[i] - nl.reference[i], s).norm_sqr()
             if not (moved <= allowed):
                 s.replica_status[s.replica[i]] = 1
-    marked = 0
-    for r in range(s.replicas):
-        marked += s.replica_status[r]
-    return marked
 
 
 @ti.kernel

@@ -15,9 +15,10 @@ kernels produce exactly these sorted segments (stable counting sort: a cell's
 particles in ascending index; reverse slots appended in row order, so in
 ascending slot value), hence the same bits on every backend.
 
-The exclusive scan of the cell counts is two-level: blocks of ``g.scan_block``
-cells summed in parallel, each block's offset the sum of the blocks before it
-(computed in parallel; ~sqrt(cells) blocks of ~sqrt(cells) cells).
+The exclusive scans (the cell counts into cell starts, the row counts into
+packed row starts) are two-level (:func:`exclusive_scan`): blocks summed in
+parallel, each block's offset the sum of the blocks before it (computed in
+parallel; ~sqrt(n) blocks of ~sqrt(n) entries).
 Integer sums are exact, so the order does not matter.
 
 Objects passed as ``ti.template()`` are those of kernels/neighbor.py; the
@@ -61,6 +62,31 @@ def write(f: ti.template(), row, k, v):
         f[row, k] = v
 
 
+@ti.func
+def exclusive_scan(count: ti.template(), start: ti.template(), first, length, base, block, block_sum: ti.template(),
+                   block_offset: ti.template()):
+    """``start[first + k] = base + sum(count[first:first + k])`` for k < length,
+    in two levels: blocks of ``block`` entries summed in parallel, each
+    block's offset the sum of the blocks before it (its loops are the
+    calling kernel's top-level, parallel loops)."""
+    blocks = (length + block - 1) // block
+    for b in range(blocks):
+        total = 0
+        for k in range(b * block, ti.min((b + 1) * block, length)):
+            total += count[first + k]
+        block_sum[b] = total
+    for b in range(blocks):
+        offset = base
+        for a in range(b):
+            offset += block_sum[a]
+        block_offset[b] = offset
+    for b in range(blocks):
+        running = block_offset[b]
+        for k in range(b * block, ti.min((b + 1) * block, length)):
+            start[first + k] = running
+            running += count[first + k]
+
+
 @ti.kernel
 def sort_by_cell(s: ti.template(), g: ti.template(), lo: ti.i32, hi: ti.i32, c_lo: ti.i32):
     """perm[new] = old index for particles lo..hi-1 (one replica, cells from
@@ -73,22 +99,7 @@ def sort_by_cell(s: ti.template(), g: ti.template(), lo: ti.i32, hi: ti.i32, c_l
         c = c_lo + cell_id(cx, cy, cz, g)
         g.cell_of[i] = c
         g.rank[i] = ti.atomic_add(g.cell_count[c], 1)
-    # exclusive scan, two levels, over the replica's cells
-    for b in range(g.block_sum.shape[0]):
-        total = 0
-        for c in range(b * g.scan_block, ti.min((b + 1) * g.scan_block, g.ncell)):
-            total += g.cell_count[c_lo + c]
-        g.block_sum[b] = total
-    for b in range(g.block_sum.shape[0]):
-        offset = lo
-        for a in range(b):
-            offset += g.block_sum[a]
-        g.block_offset[b] = offset
-    for b in range(g.block_sum.shape[0]):
-        running = g.block_offset[b]
-        for c in range(b * g.scan_block, ti.min((b + 1) * g.scan_block, g.ncell)):
-            g.cell_start[c_lo + c] = running
-            running += g.cell_count[c_lo + c]
+    exclusive_scan(g.cell_count, g.cell_start, c_lo, g.ncell, lo, g.scan_block, g.block_sum, g.block_offset)
     for i in range(lo, hi):
         g.perm[g.cell_start[g.cell_of[i]] + g.rank[i]] = i
     for c in range(c_lo, c_lo + g.ncell):
@@ -99,22 +110,8 @@ def sort_by_cell(s: ti.template(), g: ti.template(), lo: ti.i32, hi: ti.i32, c_l
 def row_starts(s: ti.template(), nl: ti.template(), lo: ti.i32, hi: ti.i32):
     """The serial kernel's packed row starts (kernels/neighbor.py), by the
     same two-level scan as the cell starts, over blocks of ``nl.scan_block`` rows."""
-    blocks = (hi - lo + nl.scan_block - 1) // nl.scan_block
-    for b in range(blocks):
-        total = 0
-        for i in range(lo + b * nl.scan_block, ti.min(lo + (b + 1) * nl.scan_block, hi)):
-            total += nl.count[i]
-        nl.block_sum[b] = total
-    for b in range(blocks):
-        offset = lo * nl.capacity
-        for a in range(b):
-            offset += nl.block_sum[a]
-        nl.block_offset[b] = offset
-    for b in range(blocks):
-        running = nl.block_offset[b]
-        for i in range(lo + b * nl.scan_block, ti.min(lo + (b + 1) * nl.scan_block, hi)):
-            nl.row_start[i] = running
-            running += nl.count[i]
+    exclusive_scan(nl.count, nl.row_start, lo, hi - lo, lo * nl.capacity, nl.scan_block, nl.block_sum,
+                   nl.block_offset)
 
 
 @ti.kernel

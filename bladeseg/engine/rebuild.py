@@ -113,6 +113,8 @@ def _grow_rows(engine, needed: int, rebuilding: tuple):
 def replicas_to_rebuild(engine):
     """None (all) for one replica; else those with a particle past its half
     skin, or all if round-off let the recheck find none."""
-    if engine.replicas == 1 or int(ki.replicas_to_rebuild(engine.state, engine.rows)) == 0:
+    if engine.replicas == 1:
         return None
-    return np.nonzero(engine.state.replica_status.to_numpy())[0]
+    ki.replicas_to_rebuild(engine.state, engine.rows)
+    marked = np.nonzero(engine.state.replica_status.to_numpy())[0]
+    return marked if len(marked) else None
