@@ -52,11 +52,55 @@ def tolerance(precision):
     return pick
 
 
+@pytest.fixture(scope="session")
+def shared_beds(tmp_path_factory):
+    """This worker's settled beds, handed from module to module (see :func:`bed_cache`)."""
+    return tmp_path_factory.mktemp("shared-beds")
+
+
+def _is_cache_entry(path: Path) -> bool:
+    """A readable cached bed (an ``.npz`` holding the cache's metadata record)."""
+    import numpy as np
+    try:
+        with np.load(path) as z:
+            return "cache_meta" in z.files
+    except Exception:
+        return False
+
+
 @pytest.fixture(scope="module", autouse=True)
-def bed_cache(tmp_path_factory):
-    """Each test module settles into its own cache: the user's settled-bed
-    cache stays untouched and modules do not see each other's beds."""
+def bed_cache(tmp_path_factory, shared_beds, request):
+    """Each test module works in its own settled-bed cache: the user's cache
+    stays untouched and nothing one module writes or damages there reaches
+    another. The folder starts with the beds earlier modules of this worker
+    settled (entries are named by the scene's key, so a copy is the bed the
+    module would settle itself: settling is deterministic), and the module's new,
+    readable beds are handed on when it ends: the study's tiny bed is settled
+    once per worker, not once per module. A module that must start from an
+    empty cache sets ``EMPTY_BED_CACHE = True``."""
+    import shutil
     path = tmp_path_factory.mktemp("bed-cache")
+    beds = path / "beds"
+    share = not getattr(request.module, "EMPTY_BED_CACHE", False)
+    if share:
+        beds.mkdir()
+        for f in shared_beds.glob("*.npz"):
+            shutil.copyfile(f, beds / f.name)
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("BLADESEG_CACHE", str(path))
         yield path
+
+
+@pytest.fixture(autouse=True)
+def hand_on_beds(bed_cache, shared_beds, request):
+    """After each test, the module's new readable beds go to the worker's
+    shared folder (:func:`bed_cache`), for the modules that start later."""
+    yield
+    import shutil
+    if getattr(request.module, "EMPTY_BED_CACHE", False) or not isinstance(bed_cache, Path):
+        return  # (a module whose own bed_cache fixture gives each test a fresh cache)
+    for f in (bed_cache / "beds").glob("*.npz"):
+        if not (shared_beds / f.name).exists() and _is_cache_entry(f):
+            tmp = shared_beds / (f.name + ".part")
+            shutil.copyfile(f, tmp)
+            tmp.rename(shared_beds / f.name)

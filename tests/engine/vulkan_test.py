@@ -58,6 +58,10 @@ def has_vulkan_driver() -> bool:
     return "vulkan" in available_arches() and any(d.is_dir() and any(d.glob("*.json")) for d in icd)
 
 
+# every test of the module on one worker: its module fixture (real runs) is computed once
+pytestmark = pytest.mark.xdist_group("vulkan")
+
+
 @pytest.fixture(scope="module")
 def on_vulkan(tmp_path_factory, precision):
     if not has_vulkan_driver():

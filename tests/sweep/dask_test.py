@@ -93,6 +93,10 @@ def assert_same_run(ref_dir, run_dir):
     assert tau[0] == tau[1]
 
 
+# every test of the module on one worker: its module fixture (real runs) is computed once
+pytestmark = pytest.mark.xdist_group("dask")
+
+
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory, bed_cache):
     """Two tiny runs (seeds 0 and 1) on local processes, uninterrupted."""
