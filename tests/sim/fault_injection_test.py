@@ -35,7 +35,9 @@ from bladeseg.io.checkpoint import CHECKPOINT_FILE, read_checkpoint
 from bladeseg.sim import run as R
 from support import same_metrics, tiny_scene
 
-pytestmark = pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning")
+# xdist_group: every test of the module on one worker, so its module fixture (real runs) is computed once
+pytestmark = [pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning"),
+              pytest.mark.xdist_group("fault_injection")]
 
 PASSES = 2
 LOCK = ".lock"

@@ -30,7 +30,9 @@ from bladeseg.sim.triggers import Moment
 from bladeseg.sim.writer import PassRecord
 from support import same_metrics, tiny_scene
 
-pytestmark = pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning")
+# xdist_group: every test of the module on one worker, so its module fixture (real runs) is computed once
+pytestmark = [pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning"),
+              pytest.mark.xdist_group("recorders")]
 
 RECORD = ("record.mean_speed=true", "record.displacement=true", "record.velocity_field_passes=[1,2]",
           "record.trajectory_passes=[1,2]", "record.layer_passes=[0,2]",

@@ -19,7 +19,9 @@ from bladeseg.sim import run as R
 
 from support import tiny_scene
 
-pytestmark = pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning")
+# xdist_group: every test of the module on one worker, so its module fixture (real runs) is computed once
+pytestmark = [pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning"),
+              pytest.mark.xdist_group("rundir_safety")]
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,9 @@ from bladeseg.io import flow as F
 from bladeseg.sim import run as R
 from support import same_metrics, tiny_scene
 
-pytestmark = pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning")
+# xdist_group: every test of the module on one worker, so its module fixture (real runs) is computed once
+pytestmark = [pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning"),
+              pytest.mark.xdist_group("sleep_run")]
 
 SLEEPY = ("effects.sleep=true", "sleep.speed=1.0", "sleep.calm_time=1.0", "sleep.force_change=1000",
           "sleep.wake_behind=1.0", "record.sample_interval=0.02")

@@ -25,7 +25,9 @@ from bladeseg.sim.writer import Writer
 from lammps_dump import parse_lammps_dump
 from support import same_metrics, tiny_scene
 
-pytestmark = [pytest.mark.slow, pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning")]
+# xdist_group: every test of the module on one worker, so its module fixture (real runs) is computed once
+pytestmark = [pytest.mark.slow, pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning"),
+              pytest.mark.xdist_group("trajectory_writer")]
 
 DUMP_EVERY = 0.005   # s: 25 steps of 0.2 ms, 40 frames per pass
 SAMPLE_STEPS = 5     # the test's own record of the engine: every 5 steps (<= 1 mm of travel at 1 m/s)

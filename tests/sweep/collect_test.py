@@ -81,6 +81,10 @@ def write_study(root):
     return taus
 
 
+# every test of the module on one worker: its module fixture (real runs) is computed once
+pytestmark = pytest.mark.xdist_group("collect")
+
+
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     """The good and the poor cases written and gathered once: ``(root, true taus, collection)``

@@ -20,7 +20,9 @@ from bladeseg.viz import renderer as render
 from bladeseg.sim import run as R
 from bladeseg import config as S
 
-pytestmark = pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning")
+# xdist_group: every test of the module on one worker, so its module fixture (real runs) is computed once
+pytestmark = [pytest.mark.filterwarnings("ignore:.*measured settled depth:UserWarning"),
+              pytest.mark.xdist_group("frames")]
 FRAMES = {"width": 320}
 EVERY = 0.05
 
