@@ -11,6 +11,7 @@ every worker is its own process with its own runtime, so the options apply to ea
 another precision than the session's run it in a subprocess.
 ``tests/support.py`` holds the helpers the modules share.
 """
+import shutil
 import sys
 from pathlib import Path
 
@@ -69,36 +70,30 @@ def _is_cache_entry(path: Path) -> bool:
 
 
 @pytest.fixture(scope="module", autouse=True)
-def bed_cache(tmp_path_factory, shared_beds, request):
+def bed_cache(tmp_path_factory, shared_beds):
     """Each test module works in its own settled-bed cache: the user's cache
     stays untouched and nothing one module writes or damages there reaches
-    another. The folder starts with the beds earlier modules of this worker
+    another. The folder starts with the beds this worker's earlier modules
     settled (entries are named by the scene's key, so a copy is the bed the
-    module would settle itself: settling is deterministic), and the module's new,
-    readable beds are handed on when it ends: the study's tiny bed is settled
-    once per worker, not once per module. A module that must start from an
-    empty cache sets ``EMPTY_BED_CACHE = True``."""
-    import shutil
+    module would settle itself: settling is deterministic), handed on by
+    :func:`hand_on_beds`: the study's tiny bed is settled once per worker,
+    not once per module."""
     path = tmp_path_factory.mktemp("bed-cache")
-    beds = path / "beds"
-    share = not getattr(request.module, "EMPTY_BED_CACHE", False)
-    if share:
-        beds.mkdir()
-        for f in shared_beds.glob("*.npz"):
-            shutil.copyfile(f, beds / f.name)
+    (path / "beds").mkdir()
+    for f in shared_beds.glob("*.npz"):
+        shutil.copyfile(f, path / "beds" / f.name)
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("BLADESEG_CACHE", str(path))
         yield path
 
 
 @pytest.fixture(autouse=True)
-def hand_on_beds(bed_cache, shared_beds, request):
+def hand_on_beds(bed_cache, shared_beds):
     """After each test, the module's new readable beds go to the worker's
-    shared folder (:func:`bed_cache`), for the modules that start later."""
+    shared folder, for the modules that start later."""
     yield
-    import shutil
-    if getattr(request.module, "EMPTY_BED_CACHE", False) or not isinstance(bed_cache, Path):
-        return  # (a module whose own bed_cache fixture gives each test a fresh cache)
+    if not isinstance(bed_cache, Path):
+        return  # a module whose own bed_cache fixture gives each test a fresh cache
     for f in (bed_cache / "beds").glob("*.npz"):
         if not (shared_beds / f.name).exists() and _is_cache_entry(f):
             tmp = shared_beds / (f.name + ".part")

@@ -11,6 +11,9 @@ import pytest
 from bladeseg.studies import accuracy as study
 
 TC = (40.0, 20.0, 10.0)
+PASSES = 1
+PLAN = dict(quick=True, knobs=["tc_over_dt", "normal_clamp"], values={"tc_over_dt": list(TC)}, passes=PASSES)
+"""The study every test here plans (the fixture runs it; the others rerun or share it)."""
 
 
 # every test of the module on one worker: its module fixture (real runs) is computed once
@@ -23,8 +26,7 @@ def result(tmp_path_factory):
     cache = tmp_path_factory.mktemp("cache")
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("BLADESEG_CACHE", str(cache))
-        res = study.accuracy_study(quick=True, knobs=["tc_over_dt", "normal_clamp"],
-                                   values={"tc_over_dt": list(TC)}, passes=1, out=out, log=None)
+        res = study.accuracy_study(**PLAN, out=out, log=None)
     return res
 
 
@@ -40,7 +42,7 @@ def test_one_row_per_variant_plus_reference_seeds(result):
     assert [r["value"] for r in _rows(result, "normal_clamp")] == ["true"]
     assert len(result.rows) == 2 + 2 + 1
     for r in result.rows:
-        assert r["passes"] == 1
+        assert r["passes"] == PASSES
         assert (result.out_dir / "runs" / r["label"] / "metrics.csv").exists()
 
 
@@ -181,8 +183,7 @@ def test_command_refuses_bad_values_and_a_missing_study():
 
 
 def test_rerunning_the_study_measures_its_finished_runs_without_running_them(result):
-    again = study.accuracy_study(quick=True, knobs=["tc_over_dt", "normal_clamp"], values={"tc_over_dt": list(TC)},
-                                 passes=1, out=result.out_dir, log=None, write=False, only=["normal_clamp-true"])
+    again = study.accuracy_study(**PLAN, out=result.out_dir, log=None, write=False, only=["normal_clamp-true"])
     assert [r["continued"] for r in again.rows] == ["done"] * len(result.rows)
     for a, b in zip(result.rows, again.rows):
         assert a["label"] == b["label"] and a["ycm_last"] == b["ycm_last"] and a["y0"] == b["y0"]
@@ -217,10 +218,8 @@ def test_variants_run_through_a_sweep_executor_give_the_bits_of_this_process(res
     from bladeseg.sweep.executors import LocalExecutor
     monkeypatch.setenv("BLADESEG_CACHE", str(tmp_path / "cache"))
     lines = []
-    part = study.accuracy_study(quick=True, knobs=["tc_over_dt", "normal_clamp"], values={"tc_over_dt": list(TC)},
-                                passes=1, out=tmp_path / "study", log=lines.append, write=False,
-                                only=["normal_clamp-true"],
-                                executor=LocalExecutor(workers=1))
+    part = study.accuracy_study(**PLAN, out=tmp_path / "study", log=lines.append, write=False,
+                                only=["normal_clamp-true"], executor=LocalExecutor(workers=1))
     assert any("1 runs on local processes" in line for line in lines)
     assert any("normal_clamp-true: done" in line for line in lines)
     (row,) = part.rows  # only this share is finished: no comparison yet
@@ -257,12 +256,11 @@ class InProcessExecutor:
 def test_an_executor_gets_one_spec_per_run_left_and_the_study_measures_what_it_ran(result, tmp_path, monkeypatch):
     monkeypatch.setenv("BLADESEG_CACHE", str(tmp_path / "cache"))
     ex, lines = InProcessExecutor(), []
-    part = study.accuracy_study(quick=True, knobs=["tc_over_dt", "normal_clamp"], values={"tc_over_dt": list(TC)},
-                                passes=1, out=tmp_path / "study", log=lines.append, write=False, only=["tc_over_dt-10"],
+    part = study.accuracy_study(**PLAN, out=tmp_path / "study", log=lines.append, write=False, only=["tc_over_dt-10"],
                                 executor=ex)
     (spec,) = ex.specs
     assert (spec["id"], spec["dir"], spec["passes"], spec["precision"]) == ("tc_over_dt-10", "runs/tc_over_dt-10",
-                                                                           1, "f64")
+                                                                           PASSES, "f64")
     assert (tmp_path / "study" / spec["scene"]).exists()
     assert "1 runs on this process" in lines and "    tc_over_dt-10: done (0.0 s)" in lines
     (row,) = part.rows
@@ -271,7 +269,6 @@ def test_an_executor_gets_one_spec_per_run_left_and_the_study_measures_what_it_r
     assert row["ycm_last"] == same["ycm_last"] and row["y0"] == same["y0"]
     # a second time nothing is left for the executor
     again = InProcessExecutor()
-    study.accuracy_study(quick=True, knobs=["tc_over_dt", "normal_clamp"], values={"tc_over_dt": list(TC)},
-                         passes=1, out=tmp_path / "study", log=None, write=False, only=["tc_over_dt-10"],
+    study.accuracy_study(**PLAN, out=tmp_path / "study", log=None, write=False, only=["tc_over_dt-10"],
                          executor=again)
     assert again.specs == []
