@@ -27,6 +27,9 @@ def register(subparsers):
                                    ("bladeseg bench engine --arch cuda --scene paper,deep --precision f64 "
                                     "--replicas 1,16,64 --tile 8 --effects-off '' --steps 1000 --repeats 2 "
                                     "--json", "a GPU: one bed, batches of 16 and 64, the bed tiled to ~1 M"),
+                                   ("bladeseg bench engine --threads 1,2 --steps-per-launch 1,128 "
+                                    "--precision f64 --effects-off '' --lammps",
+                                    "one launch per step against 128, beside LAMMPS"),
                                    ("bladeseg bench engine --threads 1,2 --replicas 1,2 --processes 2 "
                                     "--precision f64 --effects-off ''",
                                     "a batch of two against two processes, one bed each")))
@@ -57,6 +60,9 @@ def register(subparsers):
     e.add_argument("--processes", default="1",
                    help="comma list: P > 1 also times P copies of each one-bed configuration running at "
                         "once, one process each (with --threads 1: a sweep's one bed per core)")
+    e.add_argument("--steps-per-launch", default=None,
+                   help="comma list: steps one kernel launch may run on the CPU (1: a launch per step; "
+                        "default the engine's, 128), each a configuration of its own")
     e.add_argument("--json", action="store_true")
     e.set_defaults(handler=run)
 
@@ -80,9 +86,11 @@ def run(args) -> int:
     threads = args.threads.split(",") if args.arch == "cpu" else [""]
     replicas, tiles = counts("--replicas", args.replicas), counts("--tile", args.tile)
     processes = counts("--processes", args.processes)
+    launches = [None] if args.steps_per_launch is None else counts("--steps-per-launch", args.steps_per_launch)
     results = [bench.bench_engine(scene, args.steps, args.arch, args.precision.split(","), threads,
                                   args.effects_off, lammps, args.lammps_configs.split(","), args.set or (),
-                                  args.repeats, args.json, args.profile, replicas, tiles, processes)
+                                  args.repeats, args.json, args.profile, replicas, tiles, processes,
+                                  launches)
                for scene in scenes]
     if args.json:  # one document: a scene's results, or {"scenes": [...]} for several
         print(json.dumps(results[0] if len(results) == 1 else {"scenes": results}, indent=1))

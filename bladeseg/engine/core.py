@@ -23,6 +23,7 @@ import bladeseg.engine.rebuild as rebuilding
 import bladeseg.engine.state_io as state_io
 from bladeseg.engine.fields import CellGrid, ParticleState
 from bladeseg.engine.inputs import replica_sizes, validate_inputs
+from bladeseg.engine.team import STEPS_PER_LAUNCH, step_in_launches, team_for
 from bladeseg.sleep import SleepParams, blade_path, step_arguments
 from bladeseg.errors import InvalidStateError
 from bladeseg.particles import ParticleArrays
@@ -38,6 +39,7 @@ class StepStats:
     steps: int = 0
     rebuilds: int = 0
     capacity_growths: int = 0
+    shared_cpu_launches: int = 0  # multi-step launches ended by a shared CPU (bladeseg.engine.team)
 
 
 class Engine:
@@ -66,6 +68,9 @@ class Engine:
     parallel_rebuild : bool      sort and reverse lists without serial loops (default: on GPU
                                  backends only); the same bits either way
     blade_axis : BladeAxis       the axis of a revolving blade; required with ``effects.revolving``
+    steps_per_launch : int       steps one kernel launch may run (CPU, without sleep: a thread
+                                 team, kernels/team.py; default 128); 1 launches each step
+                                 alone. The same bits either way
     replicas  : list of int      batched replicas: ``particles`` is that many independent systems
                                  one after the other, of these sizes, in one box (same shape,
                                  contact law, dt, skins and blade motion); they never interact,
@@ -86,7 +91,8 @@ class Engine:
                  kinematic_skin: float | None = None, kinematic_speed: float | None = None,
                  neighbor_capacity: int | None = None, step: int = 0, state: dict | None = None,
                  sleep: SleepParams | None = None, parallel_rebuild: bool | None = None,
-                 blade_axis: kinematic.BladeAxis | None = None, replicas=None):
+                 blade_axis: kinematic.BladeAxis | None = None, replicas=None,
+                 steps_per_launch: int | None = None):
         self.rt = runtime.ensure_init()
         # serial loops run on one GPU thread (and Vulkan skips long ones): GPU
         # backends sort in parallel, to the same bits (kernels/neighbor_parallel.py)
@@ -96,6 +102,13 @@ class Engine:
         if self.effects.sleep != (sleep is not None):
             raise ValueError("the sleep effect needs its SleepParams (sleep=...), and only it takes them")
         self.sleep = sleep
+        if steps_per_launch is not None and not (isinstance(steps_per_launch, (int, np.integer))
+                                                 and steps_per_launch >= 1):
+            raise ValueError(f"steps_per_launch must be a whole number >= 1, got {steps_per_launch!r}")
+        self.team = team_for(self.rt.arch, self.effects.sleep)
+        self.steps_per_launch = (1 if self.team is None else
+                                 int(steps_per_launch or STEPS_PER_LAUNCH))
+        self.steps_before_team = 0  # one launch per step until then (bladeseg.engine.team)
         self.stale_pairs = True  # pair buffers not yet computed for these rows (kernels/sleep.py)
         self.box = box
         self.density = float(density)
@@ -216,9 +229,15 @@ class Engine:
 
     def step(self, n: int = 1):
         """Advance n steps."""
+        if self.steps_per_launch > 1:
+            step_in_launches(self, int(n), self._step_one_at_a_time)
+        else:
+            self._step_one_at_a_time(int(n))
+
+    def _step_one_at_a_time(self, n: int):
         s = self.state
         dt = self.dt
-        for _ in range(int(n)):
+        for _ in range(n):
             t_next = (self.step_count + 1) * dt
             if s.sleep:
                 s.sleep_args[None] = step_arguments(self.sleep, self.blade_path, t_next, dt, self.box.lz)
@@ -227,10 +246,14 @@ class Engine:
             status = ki.step(s, self.rows, t_next, stale)
             self.step_count += 1
             self.stats.steps += 1
-            if status:
-                if StepStatus(status) & StepStatus.INVALID_STATE:
-                    self._raise_invalid()
-                self.rebuild(rebuilding.replicas_to_rebuild(self))
+            self.act_on(status)
+
+    def act_on(self, status: int):
+        """What a step's status word asks for: an error, or a rebuild."""
+        if status:
+            if StepStatus(status) & StepStatus.INVALID_STATE:
+                self._raise_invalid()
+            self.rebuild(rebuilding.replicas_to_rebuild(self))
 
     def _raise_invalid(self):
         i = int(self.state.bad_index[None])

@@ -65,7 +65,8 @@ def effects_off_overrides(names: str) -> list:
 
 def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", precision: str = "f64",
             threads=None, effects_off: str = "", settle_only: bool = False, overrides=(),
-            profile: bool = False, replicas: int = 1, tile: int = 1) -> dict:
+            profile: bool = False, replicas: int = 1, tile: int = 1,
+            steps_per_launch: int | None = None) -> dict:
     """One configuration in this process (its runtime is started here): the
     settled bed (f64, cached), then ``steps`` timed blade-phase steps after 20
     for compilation and warm-up. With ``effects_off`` the same settled bed runs
@@ -75,7 +76,9 @@ def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", pre
     time went, and its throughput is the profiled one (slower). ``replicas``
     copies of the settled bed run as one batched engine; ``tile`` > 1 tiles
     it tile x tile times in the periodic x and z (a bed that many times
-    larger, a blade in each tile along z, no new settling)."""
+    larger, a blade in each tile along z, no new settling).
+    ``steps_per_launch``: the engine's (1: a launch per step; default the
+    engine's own, bladeseg.engine.team)."""
     from bladeseg import runtime
     runtime.init(arch=arch, precision=precision, threads=threads, kernel_profiler=profile)
     from bladeseg.sim import settle as prepare
@@ -93,6 +96,8 @@ def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", pre
                                      blade_moving=True)
     if replicas > 1 or tile > 1:
         engine = expanded_engine(sc.with_overrides(effects_off_overrides(effects_off)), engine, replicas, tile)
+    if steps_per_launch is not None and engine.team is not None:
+        engine.steps_per_launch = int(steps_per_launch)
     engine.step(20)  # compile and warm up
     rebuilds0 = engine.stats.rebuilds
     extra = {}
@@ -105,7 +110,7 @@ def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", pre
     loop = time.perf_counter() - t0
     return dict(**extra, engine="bladeseg", scene=scene_name, arch=arch, precision=precision,
                 threads=threads, effects=str(engine.effects), atoms=engine.n, steps=steps,
-                replicas=replicas, tile=tile,
+                replicas=replicas, tile=tile, steps_per_launch=engine.steps_per_launch,
                 loop_s=loop, steps_per_s=steps / loop, atom_steps_per_s=engine.n * steps / loop,
                 rebuilds=engine.stats.rebuilds - rebuilds0, neighbor_capacity=engine.rows.capacity,
                 contacts=engine.contact_count())
@@ -176,7 +181,7 @@ def run_lammps(script: Path, scene_name: str, config: str, steps: int) -> list:
 def bench_engine(scene_name="paper", steps=2000, arch="cpu", precisions=("f64", "f32"), threads=("1", "2"),
                  effects_off="friction,rotation", lammps: Path | None = None, lammps_configs=("serial", "mpi2"),
                  overrides=(), repeats=3, as_json=False, profile=False, replicas=(1,), tiles=(1,),
-                 processes=(1,)) -> list:
+                 processes=(1,), steps_per_launch=(None,)) -> list:
     """Time every configuration (precision x threads, plus ``effects_off`` at
     the first precision and the last thread count) ``repeats`` times, each in
     its own process, alternating with the LAMMPS peer's configurations when
@@ -186,16 +191,21 @@ def bench_engine(scene_name="paper", steps=2000, arch="cpu", precisions=("f64", 
     count and each tiling is a configuration of its own (a tiled bed runs
     as one replica). ``processes`` P > 1 runs P copies of a one-bed
     configuration at once, each in its own process: the sweep's other way
-    of using several cores (their particle-steps over the slowest one's loop)."""
+    of using several cores (their particle-steps over the slowest one's loop).
+    ``steps_per_launch`` lists the engine's steps per launch to time for each
+    precision x threads (None: its default; 1: a launch per step)."""
     if overrides and lammps:
         raise ValueError("--set changes the scene; the LAMMPS peer runs only its own scenes: drop --lammps")
     print("preparing the settled bed (cached after the first time)...", file=sys.stderr, flush=True)
     run_worker(WORKER_MODULE, _worker_args(scene_name, steps, arch, overrides, precision="f64", settle_only=True))
     sizes = [(int(r), 1) for r in replicas] + [(1, int(k)) for k in tiles if int(k) > 1]
-    configs = [(p, t, "", r, k, 1) for p in precisions for t in threads for r, k in sizes]
-    configs += [(p, t, "", 1, 1, int(n)) for p in precisions for t in threads for n in processes if int(n) > 1]
+    launches = list(steps_per_launch)
+    configs = [(p, t, "", r, k, 1, spl) for p in precisions for t in threads for r, k in sizes
+               for spl in (launches if (r, k) == (1, 1) else launches[:1])]
+    configs += [(p, t, "", 1, 1, int(n), launches[0]) for p in precisions for t in threads
+                for n in processes if int(n) > 1]
     if effects_off:
-        configs.append((precisions[0], threads[-1], effects_off, 1, 1, 1))
+        configs.append((precisions[0], threads[-1], effects_off, 1, 1, 1, launches[0]))
     lammps_cfgs = list(lammps_configs) if lammps else []
     rows = []
     # alternate engines so that drifts of a shared machine hit both alike
@@ -203,9 +213,9 @@ def bench_engine(scene_name="paper", steps=2000, arch="cpu", precisions=("f64", 
         for k in range(max(len(configs), len(lammps_cfgs))):
             records = []
             if k < len(configs):
-                prec, thr, off, rep, tile, procs = configs[k]
+                prec, thr, off, rep, tile, procs, spl = configs[k]
                 args = _worker_args(scene_name, steps, arch, overrides, precision=prec, threads=thr,
-                                    effects_off=off, replicas=rep, tile=tile)
+                                    effects_off=off, replicas=rep, tile=tile, steps_per_launch=spl)
                 records.append(run_concurrently(args, procs))
             if k < len(lammps_cfgs):
                 records += run_lammps(lammps, scene_name, lammps_cfgs[k], steps)
@@ -218,8 +228,8 @@ def bench_engine(scene_name="paper", steps=2000, arch="cpu", precisions=("f64", 
     profiles = []
     if profile:  # once per configuration, after the timed rounds (the profiler slows what it measures)
         from bladeseg.studies.kernel_time import profile_table
-        for prec, thr, off, rep, tile, procs in configs:
-            if not off and rep == 1 and tile == 1 and procs == 1:
+        for prec, thr, off, rep, tile, procs, spl in configs:
+            if not off and rep == 1 and tile == 1 and procs == 1 and spl == launches[0]:
                 args = _worker_args(scene_name, steps, arch, overrides, precision=prec, threads=thr, profile=True)
                 profiles.append(run_worker(WORKER_MODULE, args))
     if not as_json:
@@ -248,7 +258,7 @@ def run_concurrently(args, processes: int) -> dict:
 def _config_key(r):
     if r["engine"] == "bladeseg":
         return ("bladeseg", r["arch"], r["precision"], r["threads"], r["effects"], r.get("replicas", 1),
-                r.get("tile", 1), r.get("processes", 1))
+                r.get("tile", 1), r.get("processes", 1), r.get("steps_per_launch", 1))
     return ("LAMMPS", r["pair"], r["config"])
 
 
@@ -278,7 +288,8 @@ def _line(r):
         what = f"bladeseg {r['arch']} {r['precision']} threads={r['threads']} [{r['effects']}]"
         if r.get("scene"):
             what += f" scene={r['scene']}"
-        for key, label in (("replicas", "replicas"), ("tile", "tile"), ("processes", "processes")):
+        for key, label in (("replicas", "replicas"), ("tile", "tile"), ("processes", "processes"),
+                           ("steps_per_launch", "steps/launch")):
             if r.get(key, 1) > 1:
                 what += f" {label}={r[key]}"
     else:
@@ -301,6 +312,8 @@ def table(rows):
                 cfg += f", tiled {r['tile']}x{r['tile']}"
             if r.get("processes", 1) > 1:
                 cfg += f", {r['processes']} processes at once"
+            if r.get("steps_per_launch", 1) > 1:
+                cfg += f", {r['steps_per_launch']} steps/launch"
             name = "bladeseg"
         else:
             cfg, name = f"pair {r['pair']}, {r['config']}", "LAMMPS"
@@ -323,9 +336,10 @@ def _worker(argv) -> dict:
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--replicas", type=int, default=1)
     ap.add_argument("--tile", type=int, default=1)
+    ap.add_argument("--steps-per-launch", type=int, default=None)
     a = ap.parse_args(argv)
     return measure(a.scene, a.steps, a.arch, a.precision, a.threads, a.effects_off, a.settle_only, a.set or (),
-                   a.profile, a.replicas, a.tile)
+                   a.profile, a.replicas, a.tile, a.steps_per_launch)
 
 
 if __name__ == "__main__":

@@ -86,6 +86,9 @@ def streamed_bytes_per_step(engine) -> float:
 def profile_engine(engine, steps: int) -> dict:
     """Run ``steps`` profiled steps; seconds per phase, wall, and the roofline estimate."""
     import taichi as ti
+    # one launch per step: a launch of many steps (bladeseg.engine.team) is
+    # one loop to the profiler, with the phases inside it
+    engine.steps_per_launch = 1
     ti.profiler.clear_kernel_profiler_info()
     t0 = time.perf_counter()
     engine.step(steps)

@@ -1,0 +1,120 @@
+"""The CPU thread team that runs several steps per kernel launch
+(kernels/team.py): its size, its few fields, and the check that it
+assembles. One per process, made on first use: it holds no particle data.
+"""
+from __future__ import annotations
+
+import os
+
+import taichi as ti
+
+__all__ = ["ThreadTeam", "team_for", "step_in_launches", "STEPS_PER_LAUNCH"]
+
+STEPS_PER_LAUNCH = 128
+"""Default steps per launch on the CPU: the launch and the pool's wake-ups
+are then a fraction of a percent of the time; a signal or a trigger waits
+at most this many steps (a fraction of a second on the paper scene)."""
+
+SPIN_LIMIT = 2_000_000_000
+"""Polls before a member gives up waiting (minutes; a safety net, never
+reached by a team that assembled)."""
+
+ASSEMBLY_POLLS = 20_000_000
+"""Polls the assembly check allows (about a second)."""
+
+PATIENCE = 100_000
+"""Polls (a few milliseconds) past which a wait at a barrier means a member's
+CPU is shared with other work: a member descheduled for its time slice holds
+the others spinning, which a one-step launch (whose waiting threads sleep)
+does not. A member waits far less when its CPU is its own (one chunk's work,
+tens of microseconds)."""
+
+ONE_AT_A_TIME = 256
+"""Steps launched one at a time after a launch that met a shared CPU, before
+the team is tried again."""
+
+
+@ti.data_oriented
+class ThreadTeam:
+    """``size`` members, one per CPU thread Taichi will run, at most one per
+    CPU this process may use (a member waiting for a partner without a CPU
+    of its own would only burn its time slice)."""
+
+    def __init__(self, size: int):
+        self.size = int(size)
+        self.arrived = ti.field(ti.i32, shape=())
+        self.zero = ti.field(ti.i32, shape=())
+        self.failed = ti.field(ti.i32, shape=())
+        self.done = ti.field(ti.i32, shape=())
+        self.ticket = ti.field(ti.i32, shape=2)
+        self.stop_after = ti.field(ti.i32, shape=())
+        self.patience = ti.field(ti.i32, shape=())
+        self.spin_limit = ti.field(ti.i32, shape=())
+        self.patience[None] = PATIENCE
+        self.assembled = self._check()
+        self.spin_limit[None] = SPIN_LIMIT
+
+    def _check(self) -> bool:
+        from bladeseg.kernels.team import assemble
+        self.spin_limit[None] = ASSEMBLY_POLLS
+        return bool(assemble(self))
+
+
+_team: ThreadTeam | None = None
+
+
+def threads_in_use() -> int:
+    """The CPU threads Taichi's loops run on, capped at this process's CPUs."""
+    configured = int(ti.lang.impl.current_cfg().cpu_max_num_threads)
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # no affinity call on this platform
+        cpus = os.cpu_count() or 1
+    return max(1, min(configured, cpus))
+
+
+def team_for(arch: str, sleep: bool) -> ThreadTeam | None:
+    """This process's team, or None where steps go one per launch: GPU
+    backends, the sleep effect (its arguments change every step, from the
+    host), or a team that did not assemble."""
+    global _team
+    if arch != "cpu" or sleep:
+        return None
+    if _team is None:
+        _team = ThreadTeam(threads_in_use())
+    return _team if _team.assembled else None
+
+
+def step_in_launches(engine, n: int, one_step):
+    """``engine.step(n)`` with up to ``engine.steps_per_launch`` steps per
+    launch: each launch stops after a step that reports, and the engine acts
+    on its status word as after a single step. After a launch that found a
+    member's CPU shared, ``ONE_AT_A_TIME`` steps go through ``one_step``
+    (the engine's one-launch-per-step loop) first."""
+    from bladeseg.kernels.team import steps
+    s, team = engine.state, engine.team
+    while n > 0:
+        if engine.steps_before_team > 0:
+            m = min(n, engine.steps_before_team)
+            one_step(m)
+            engine.steps_before_team -= m
+            n -= m
+            continue
+        stale = int(engine.stale_pairs)
+        engine.stale_pairs = False
+        count = min(n, engine.steps_per_launch)
+        done = int(steps(s, engine.rows, team, engine.step_count, count, stale))
+        if team.failed[None]:
+            raise RuntimeError(
+                f"step {engine.step_count + done}: a member of the CPU thread team stopped "
+                f"waiting for the others, and the state is no longer usable; run with "
+                f"steps_per_launch=1 or one thread")
+        engine.step_count += done
+        engine.stats.steps += done
+        n -= done
+        status = int(s.status[None])
+        if status == 0 and done < count:
+            # the launch ended on a long wait (kernels/team.py)
+            engine.stats.shared_cpu_launches += 1
+            engine.steps_before_team = ONE_AT_A_TIME
+        engine.act_on(status)

@@ -1,0 +1,166 @@
+"""Several steps per launch on the CPU: a team of persistent tasks.
+
+Taichi's CPU backend runs each top-level loop of a kernel as one task pool
+dispatch, and a step is a kernel launch from Python. Both cost: the launch
+(Python, argument packing) and waking the pool twice per step were about a
+sixth of a step of the paper scene (docs/performance.md). Here one launch
+runs up to ``count`` steps. Its only parallel loop has one iteration per
+member of a team of ``team.size`` tasks; member t owns the particles
+``[t n / size, (t + 1) n / size)`` (a contiguous run of cells, since the
+particles are kept in cell order) for both phases of every step, and the
+members meet at a spin barrier after the pair forces and after the
+integration. Each particle's arithmetic is :func:`step`'s, in the same
+order, so the bits are those of one launch per step with any team size.
+
+The launch stops after the first step whose status word is not zero (a
+rebuild is due, or the state is invalid): the host acts on it as after a
+single step. Every member reads that word after the same barrier, so all
+stop at the same step.
+
+Why the members meet and cannot wait forever: the loop has
+``size * BLOCK`` iterations in blocks of ``BLOCK``, so it is dispatched as
+``size`` tasks (Taichi runs range loops of fewer than 1024 iterations on
+one thread, which would leave a member waiting for a partner that never
+starts; :func:`bladeseg.engine.team.ThreadTeam` checks the team assembles
+before it is used). A pool has at least ``size`` threads, and a thread
+takes one task at a time, so each member gets its own thread. The wait is
+still bounded (``team.spin_limit`` polls): a member that gives up sets
+``team.failed`` and leaves, and the host raises.
+
+CPU only: on a GPU the loop's iterations are not independent threads that
+may wait for each other, and those backends launch one step at a time.
+"""
+import taichi as ti
+
+from .forces import sum_pair_forces
+from .integrate import advance
+
+BLOCK = 512
+"""Iterations per member: ``size * BLOCK`` >= 1024 for two or more members."""
+
+CHUNK = 256
+"""Particles a member takes at a time. The members share each phase's
+particles chunk by chunk, from a ticket counter, as Taichi's own pool shares
+a loop's blocks: a member slowed down (another process on its CPU) leaves
+the rest of its share to the others instead of holding them all at the
+next barrier."""
+
+
+@ti.func
+def wait_for_team(team: ti.template(), target):
+    """Count this member in, then poll until ``target`` members have been
+    counted since the launch; returns the number of polls. The polls are
+    atomic adds of a value read from a field, which no compiler pass can
+    fold into a plain load and hoist out of the loop. Past
+    ``team.spin_limit`` polls the member gives up and sets ``team.failed``."""
+    ti.atomic_add(team.arrived[None], 1)
+    nothing = team.zero[None]
+    polls = 0
+    while ti.atomic_add(team.arrived[None], nothing) < target:
+        polls += 1
+        if polls > team.spin_limit[None]:
+            team.failed[None] = 1
+            break
+    return polls
+
+
+@ti.func
+def pair_phase(s: ti.template(), nl: ti.template(), team: ti.template(), dt, stale):
+    """The pair forces of every particle, chunk by chunk (ticket counter 0)."""
+    chunks = (s.n + CHUNK - 1) // CHUNK
+    while True:
+        c = ti.atomic_add(team.ticket[0], 1)
+        if c >= chunks:
+            break
+        for i in range(c * CHUNK, ti.min((c + 1) * CHUNK, s.n)):
+            sum_pair_forces(i, s, nl, dt, stale)
+
+
+@ti.func
+def advance_phase(s: ti.template(), nl: ti.template(), team: ti.template(), dt, t_next, g, c, sp, stale):
+    """The integration of every particle, chunk by chunk (ticket counter 1)."""
+    chunks = (s.n + CHUNK - 1) // CHUNK
+    while True:
+        ch = ti.atomic_add(team.ticket[1], 1)
+        if ch >= chunks:
+            break
+        for i in range(ch * CHUNK, ti.min((ch + 1) * CHUNK, s.n)):
+            advance(i, s, nl, dt, t_next, g, c[4], c[5], sp, stale)
+
+
+@ti.kernel
+def steps(s: ti.template(), nl: ti.template(), team: ti.template(), first: ti.i64,
+          count: ti.i32, stale: ti.i32) -> ti.i32:
+    """Up to ``count`` steps from step number ``first`` (the next step ends at
+    ``(first + 1) dt``); returns how many ran. The status word of the last
+    one is in ``s.status`` (kernels/status.py). ``stale`` applies to the
+    first step only: its pair buffers are the ones a rebuild left.
+
+    Besides a status word, a launch ends early when a member waited more
+    than ``team.patience`` polls at a barrier (its CPU is shared: the host
+    then launches steps one at a time for a while, bladeseg.engine.team).
+    A member that waited too long in step k - 1 lowers ``team.stop_after``
+    to k before the first barrier of step k; every member reads it after
+    the last barrier of step k, so all see the same value there (a later
+    lowering, to k + 1, does not change that step's decision)."""
+    s.status[None] = 0
+    s.bad_index[None] = s.n
+    team.arrived[None] = 0
+    team.failed[None] = 0
+    team.ticket[0] = 0
+    team.ticket[1] = 0
+    team.stop_after[None] = count
+    c = s.step_constants[None]
+    dt = c[0]
+    g = ti.cast(ti.Vector([c[1], c[2], c[3]]), s.real)
+    sp = ti.Vector.zero(ti.f64, 6)  # no sleep effect here (bladeseg.engine.team)
+    size = team.size
+    ti.loop_config(block_dim=BLOCK)
+    for iteration in range(size * BLOCK):
+        if iteration % BLOCK == 0:
+            leader = iteration == 0
+            met = 0
+            first_stale = stale
+            waited = 0
+            k = 0
+            while k < count:
+                if waited > team.patience[None]:
+                    ti.atomic_min(team.stop_after[None], k)
+                if leader:
+                    # counter 1 was last used before the previous step's last barrier
+                    team.ticket[1] = 0
+                # the host's (step_count + 1) * dt, to the bit
+                t_next = ti.cast(first + k + 1, ti.f64) * dt
+                pair_phase(s, nl, team, dt, first_stale)
+                met += size
+                waited = wait_for_team(team, met)
+                if leader:
+                    # counter 0 was last used before the barrier just passed
+                    team.ticket[0] = 0
+                advance_phase(s, nl, team, dt, t_next, g, c, sp, first_stale)
+                met += size
+                waited = ti.max(waited, wait_for_team(team, met))
+                first_stale = 0
+                if (s.status[None] != 0 or team.failed[None] != 0
+                        or team.stop_after[None] <= k):
+                    k += 1
+                    break
+                k += 1
+            if leader:
+                team.done[None] = k
+    return team.done[None]
+
+
+@ti.kernel
+def assemble(team: ti.template()) -> ti.i32:
+    """1 when all ``team.size`` members ran at once: each waits for the
+    others, a bounded number of polls; the launch of :func:`steps` without
+    its work."""
+    team.arrived[None] = 0
+    team.failed[None] = 0
+    size = team.size
+    ti.loop_config(block_dim=BLOCK)
+    for iteration in range(size * BLOCK):
+        if iteration % BLOCK == 0:
+            wait_for_team(team, size)
+    return 1 - team.failed[None]

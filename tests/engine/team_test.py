@@ -1,0 +1,85 @@
+"""Several steps per launch (kernels/team.py, bladeseg.engine.team): the same
+bits as one launch per step, launches that end where a single step would
+report, a team that cannot assemble is found out, and the paths where the
+team is not used."""
+import numpy as np
+import pytest
+
+from bladeseg import kinds as K
+from bladeseg import runtime
+from bladeseg.effects import Effects
+from bladeseg.engine import Engine, InvalidStateError
+from bladeseg.engine import team as T
+from bladeseg.particles import ParticleArrays
+from bladeseg.space import Box
+
+from tests.support import SOFT, small_pile
+
+cpu_only = pytest.mark.skipif(runtime.ensure_init().arch != "cpu", reason="the team runs on the CPU only")
+
+
+def run(steps_per_launch, steps=400, **kw):
+    p, box = small_pile()
+    e = Engine(p, box, SOFT, steps_per_launch=steps_per_launch, **kw)
+    # uneven pieces: launches end at the requested count as well as at rebuilds
+    for n in (1, 37, steps - 38):
+        e.step(n)
+    out = dict(positions=e.positions(), velocities=e.velocities(), spin=e.angular_velocities(),
+               steps=e.step_count, rebuilds=e.stats.rebuilds, history=e.contact_history())
+    e.close()
+    return out
+
+
+@cpu_only
+@pytest.mark.parametrize("steps_per_launch", [5, 128])
+def test_launches_of_many_steps_give_the_bits_of_single_steps(steps_per_launch):
+    one, many = run(1), run(steps_per_launch)
+    assert one["rebuilds"] > 2, "the comparison must cross rebuilds"
+    assert many["steps"] == one["steps"] == 400
+    assert many["rebuilds"] == one["rebuilds"]
+    for key in ("positions", "velocities", "spin"):
+        assert np.array_equal(many[key], one[key]), key
+    assert many["history"].keys() == one["history"].keys()
+    for pair, beta in one["history"].items():
+        assert np.array_equal(many["history"][pair], beta)
+
+
+@cpu_only
+def test_a_launch_ends_at_the_step_that_reports_an_invalid_state():
+    """The escape is reported at the same step with one launch for 2000 steps
+    as with one launch per step."""
+    r = 2e-3
+    p = ParticleArrays([[0.01, 0.04, 0.01], [0.03, 0.02, 0.03]], [r, r], [K.SMALL, K.SMALL],
+                       [[0, 3.0, 0], [0, 0, 0]])
+    messages = []
+    for steps_per_launch in (1, 2000):
+        e = Engine(p, Box(0.05, 0.05, 0.05), SOFT, effects=Effects(gravity=False, kinematic=False),
+                   steps_per_launch=steps_per_launch)
+        with pytest.raises(InvalidStateError, match="left the domain") as err:
+            e.step(2000)
+        messages.append((str(err.value), e.step_count))
+        e.close()
+    assert messages[0] == messages[1]
+    assert 0 < messages[0][1] < 2000
+
+
+@cpu_only
+def test_the_team_assembles_and_a_team_larger_than_the_threads_does_not():
+    team = T.team_for("cpu", sleep=False)
+    assert team is not None and team.assembled and team.size == T.threads_in_use()
+    # one member more than Taichi has threads: a member never starts, the
+    # others give up after their polls, and the check says so
+    assert not T.ThreadTeam(T.threads_in_use() + 1).assembled
+
+
+def test_no_team_on_gpu_backends_or_with_sleep():
+    assert T.team_for("vulkan", sleep=False) is None
+    assert T.team_for("cuda", sleep=False) is None
+    assert T.team_for("cpu", sleep=True) is None
+
+
+@pytest.mark.parametrize("bad", [0, -3, 2.5, "8"])
+def test_bad_steps_per_launch_is_refused(bad):
+    p, box = small_pile()
+    with pytest.raises(ValueError, match="steps_per_launch"):
+        Engine(p, box, SOFT, steps_per_launch=bad)
