@@ -108,7 +108,9 @@ class Engine:
         self.team = team_for(self.rt.arch, self.effects.sleep)
         self.steps_per_launch = (1 if self.team is None else
                                  int(steps_per_launch or STEPS_PER_LAUNCH))
-        self.steps_before_team = 0  # one launch per step until then (bladeseg.engine.team)
+        # one launch per step for this many steps, and that many after the last
+        # launch that met a shared CPU (bladeseg.engine.team)
+        self.steps_before_team = self.one_at_a_time = 0
         self.stale_pairs = True  # pair buffers not yet computed for these rows (kernels/sleep.py)
         self.box = box
         self.density = float(density)

@@ -29,9 +29,12 @@ the others spinning, which a one-step launch (whose waiting threads sleep)
 does not. A member waits far less when its CPU is its own (one chunk's work,
 tens of microseconds)."""
 
-ONE_AT_A_TIME = 256
+ONE_AT_A_TIME = (16, 1024)
 """Steps launched one at a time after a launch that met a shared CPU, before
-the team is tried again."""
+the team is tried again: the first number after a launch that ran clean,
+doubled after each launch that met a long wait again, up to the second. A
+lone hiccup of the machine costs 16 steps of the slower launches; a CPU
+shared for good soon costs a team launch every thousand steps."""
 
 
 @ti.data_oriented
@@ -89,8 +92,8 @@ def step_in_launches(engine, n: int, one_step):
     """``engine.step(n)`` with up to ``engine.steps_per_launch`` steps per
     launch: each launch stops after a step that reports, and the engine acts
     on its status word as after a single step. After a launch that found a
-    member's CPU shared, ``ONE_AT_A_TIME`` steps go through ``one_step``
-    (the engine's one-launch-per-step loop) first."""
+    member's CPU shared, some steps (``ONE_AT_A_TIME``) go through
+    ``one_step``, the engine's one-launch-per-step loop, first."""
     from bladeseg.kernels.team import steps
     s, team = engine.state, engine.team
     while n > 0:
@@ -116,5 +119,9 @@ def step_in_launches(engine, n: int, one_step):
         if status == 0 and done < count:
             # the launch ended on a long wait (kernels/team.py)
             engine.stats.shared_cpu_launches += 1
-            engine.steps_before_team = ONE_AT_A_TIME
+            first, most = ONE_AT_A_TIME
+            engine.one_at_a_time = min(most, 2 * engine.one_at_a_time) if engine.one_at_a_time else first
+            engine.steps_before_team = engine.one_at_a_time
+        elif done == count:
+            engine.one_at_a_time = 0
         engine.act_on(status)

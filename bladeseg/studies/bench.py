@@ -99,6 +99,11 @@ def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", pre
     if steps_per_launch is not None and engine.team is not None:
         engine.steps_per_launch = int(steps_per_launch)
     engine.step(20)  # compile and warm up
+    if engine.steps_per_launch > 1:
+        # and the one-step kernel, which a launch that meets a shared CPU falls back on
+        many, engine.steps_per_launch = engine.steps_per_launch, 1
+        engine.step(2)
+        engine.steps_per_launch = many
     rebuilds0 = engine.stats.rebuilds
     extra = {}
     t0 = time.perf_counter()

@@ -25,7 +25,8 @@ def run(steps_per_launch, steps=400, **kw):
     for n in (1, 37, steps - 38):
         e.step(n)
     out = dict(positions=e.positions(), velocities=e.velocities(), spin=e.angular_velocities(),
-               steps=e.step_count, rebuilds=e.stats.rebuilds, history=e.contact_history())
+               steps=e.step_count, rebuilds=e.stats.rebuilds, history=e.contact_history(),
+               shared_cpu_launches=e.stats.shared_cpu_launches)
     e.close()
     return out
 
@@ -42,6 +43,33 @@ def test_launches_of_many_steps_give_the_bits_of_single_steps(steps_per_launch):
     assert many["history"].keys() == one["history"].keys()
     for pair, beta in one["history"].items():
         assert np.array_equal(many["history"][pair], beta)
+
+
+@cpu_only
+def test_a_shared_cpu_sends_steps_one_per_launch_for_a_while_and_keeps_the_bits():
+    """No patience at all: every member's wait counts as long, so each team
+    launch ends after one step, and the one-per-launch stretches between
+    them double up to their cap."""
+    team = T.team_for("cpu", sleep=False)
+    patience = team.patience[None]
+    team.patience[None] = -1
+    try:
+        many = run(128, steps=1200)
+    finally:
+        team.patience[None] = patience
+    one = run(1, steps=1200)
+    for key in ("positions", "velocities", "spin"):
+        assert np.array_equal(many[key], one[key]), key
+    first, most = T.ONE_AT_A_TIME
+    # team steps between the stretches of 16, 32, 64, ... steps
+    stretches = []
+    left, size = 1200, first
+    while left > 0:
+        left -= 1 + size
+        stretches.append(size)
+        size = min(most, 2 * size)
+    # (a stretch may end early where a step() call ends: one more, at most)
+    assert len(stretches) <= many["shared_cpu_launches"] <= len(stretches) + 1
 
 
 @cpu_only
