@@ -23,7 +23,7 @@ import bladeseg.engine.rebuild as rebuilding
 import bladeseg.engine.state_io as state_io
 from bladeseg.engine.fields import CellGrid, ParticleState
 from bladeseg.engine.inputs import replica_sizes, validate_inputs
-from bladeseg.engine.team import STEPS_PER_LAUNCH, step_in_launches, team_for
+from bladeseg.engine.team import default_steps_per_launch, step_in_launches, team_for
 from bladeseg.sleep import SleepParams, blade_path, step_arguments
 from bladeseg.errors import InvalidStateError
 from bladeseg.particles import ParticleArrays
@@ -69,7 +69,8 @@ class Engine:
                                  backends only); the same bits either way
     blade_axis : BladeAxis       the axis of a revolving blade; required with ``effects.revolving``
     steps_per_launch : int       steps one kernel launch may run (CPU, without sleep: a thread
-                                 team, kernels/team.py; default 128); 1 launches each step
+                                 team, kernels/team.py; default 128, fewer past 15 600
+                                 particles, bladeseg.engine.team); 1 launches each step
                                  alone. The same bits either way
     replicas  : list of int      batched replicas: ``particles`` is that many independent systems
                                  one after the other, of these sizes, in one box (same shape,
@@ -106,8 +107,8 @@ class Engine:
                                                  and steps_per_launch >= 1):
             raise ValueError(f"steps_per_launch must be a whole number >= 1, got {steps_per_launch!r}")
         self.team = team_for(self.rt.arch, self.effects.sleep)
-        self.steps_per_launch = (1 if self.team is None else
-                                 int(steps_per_launch or STEPS_PER_LAUNCH))
+        self.steps_per_launch = (1 if self.team is None else int(steps_per_launch) if steps_per_launch
+                                 else default_steps_per_launch(len(particles)))
         # one launch per step for this many steps, and that many after the last
         # launch that met a shared CPU (bladeseg.engine.team)
         self.steps_before_team = self.one_at_a_time = 0

@@ -8,12 +8,17 @@ import os
 
 import taichi as ti
 
-__all__ = ["ThreadTeam", "team_for", "step_in_launches", "STEPS_PER_LAUNCH"]
+__all__ = ["ThreadTeam", "team_for", "step_in_launches", "default_steps_per_launch"]
 
 STEPS_PER_LAUNCH = 128
-"""Default steps per launch on the CPU: the launch and the pool's wake-ups
-are then a fraction of a percent of the time; a signal or a trigger waits
-at most this many steps (a fraction of a second on the paper scene)."""
+"""Most steps per launch by default on the CPU: the launch and the pool's
+wake-ups are then a fraction of a percent of a step's time."""
+
+PARTICLE_STEPS_PER_LAUNCH = 2_000_000
+"""Fewer steps per launch for larger engines (:func:`default_steps_per_launch`):
+Ctrl-C, a signal or a trigger waits for the launch to end, about half a
+second at this many particle-steps; a large engine's step is long enough
+for the launch to cost nothing."""
 
 SPIN_LIMIT = 2_000_000_000
 """Polls before a member gives up waiting (minutes; a safety net, never
@@ -74,6 +79,12 @@ def threads_in_use() -> int:
     except AttributeError:  # no affinity call on this platform
         cpus = os.cpu_count() or 1
     return max(1, min(configured, cpus))
+
+
+def default_steps_per_launch(n: int) -> int:
+    """``STEPS_PER_LAUNCH``, or fewer for an engine of ``n`` particles so that
+    a launch stays under ``PARTICLE_STEPS_PER_LAUNCH`` (1 from 2 million up)."""
+    return max(1, min(STEPS_PER_LAUNCH, PARTICLE_STEPS_PER_LAUNCH // max(1, int(n))))
 
 
 def team_for(arch: str, sleep: bool) -> ThreadTeam | None:

@@ -100,6 +100,14 @@ def test_the_team_assembles_and_a_team_larger_than_the_threads_does_not():
     assert not T.ThreadTeam(T.threads_in_use() + 1).assembled
 
 
+def test_default_launches_stay_short_for_large_engines():
+    assert T.default_steps_per_launch(600) == T.STEPS_PER_LAUNCH == 128
+    assert T.default_steps_per_launch(14_790) == 128
+    assert T.default_steps_per_launch(46_047) == 43
+    assert T.default_steps_per_launch(1_000_000) == 2
+    assert T.default_steps_per_launch(5_000_000) == 1
+
+
 def test_no_team_on_gpu_backends_or_with_sleep():
     assert T.team_for("vulkan", sleep=False) is None
     assert T.team_for("cuda", sleep=False) is None
