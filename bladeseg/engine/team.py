@@ -81,9 +81,18 @@ def threads_in_use() -> int:
     return max(1, min(configured, cpus))
 
 
-def default_steps_per_launch(n: int) -> int:
+def default_steps_per_launch(n: int, team_size: int = 1) -> int:
     """``STEPS_PER_LAUNCH``, or fewer for an engine of ``n`` particles so that
-    a launch stays under ``PARTICLE_STEPS_PER_LAUNCH`` (1 from 2 million up)."""
+    a launch stays under ``PARTICLE_STEPS_PER_LAUNCH`` (1 from 2 million up);
+    1 for a team of two or more members. One member never waits: its launch
+    saves the launches and the pool's wake-ups, 1.08x-1.09x on the paper
+    scene. Two members spin at each barrier (Taichi's kernels have no pause
+    instruction and no way to sleep), and on this project's shared 2-core
+    machine that came out 1.12x faster in one command and 0.90x in another
+    (docs/performance.md): not a default until it wins where it is measured.
+    An engine given ``steps_per_launch`` uses its team whatever the size."""
+    if team_size > 1:
+        return 1
     return max(1, min(STEPS_PER_LAUNCH, PARTICLE_STEPS_PER_LAUNCH // max(1, int(n))))
 
 
