@@ -38,14 +38,6 @@ from .integrate import advance
 BLOCK = 512
 """Iterations per member: ``size * BLOCK`` >= 1024 for two or more members."""
 
-CHUNK = 256
-"""Particles a member takes at a time. The members share each phase's
-particles chunk by chunk, from a ticket counter, as Taichi's own pool shares
-a loop's blocks: a member slowed down (another process on its CPU) leaves
-the rest of its share to the others instead of holding them all at the
-next barrier."""
-
-
 @ti.func
 def wait_for_team(team: ti.template(), target):
     """Count this member in, then poll until ``target`` members have been
@@ -62,30 +54,6 @@ def wait_for_team(team: ti.template(), target):
             team.failed[None] = 1
             break
     return polls
-
-
-@ti.func
-def pair_phase(s: ti.template(), nl: ti.template(), team: ti.template(), dt, stale):
-    """The pair forces of every particle, chunk by chunk (ticket counter 0)."""
-    chunks = (s.n + CHUNK - 1) // CHUNK
-    while True:
-        c = ti.atomic_add(team.ticket[0], 1)
-        if c >= chunks:
-            break
-        for i in range(c * CHUNK, ti.min((c + 1) * CHUNK, s.n)):
-            sum_pair_forces(i, s, nl, dt, stale)
-
-
-@ti.func
-def advance_phase(s: ti.template(), nl: ti.template(), team: ti.template(), dt, t_next, g, c, sp, stale):
-    """The integration of every particle, chunk by chunk (ticket counter 1)."""
-    chunks = (s.n + CHUNK - 1) // CHUNK
-    while True:
-        ch = ti.atomic_add(team.ticket[1], 1)
-        if ch >= chunks:
-            break
-        for i in range(ch * CHUNK, ti.min((ch + 1) * CHUNK, s.n)):
-            advance(i, s, nl, dt, t_next, g, c[4], c[5], sp, stale)
 
 
 @ti.kernel
@@ -107,8 +75,6 @@ def steps(s: ti.template(), nl: ti.template(), team: ti.template(), first: ti.i6
     s.bad_index[None] = s.n
     team.arrived[None] = 0
     team.failed[None] = 0
-    team.ticket[0] = 0
-    team.ticket[1] = 0
     team.stop_after[None] = count
     c = s.step_constants[None]
     dt = c[0]
@@ -119,6 +85,11 @@ def steps(s: ti.template(), nl: ti.template(), team: ti.template(), first: ti.i6
     for iteration in range(size * BLOCK):
         if iteration % BLOCK == 0:
             leader = iteration == 0
+            member = iteration // BLOCK
+            # the same particles in both phases of every step of the launch,
+            # so each member's cache keeps what it wrote
+            lo = member * s.n // size
+            hi = (member + 1) * s.n // size
             met = 0
             first_stale = stale
             waited = 0
@@ -126,26 +97,21 @@ def steps(s: ti.template(), nl: ti.template(), team: ti.template(), first: ti.i6
             while k < count:
                 if waited > team.patience[None]:
                     ti.atomic_min(team.stop_after[None], k)
-                if leader:
-                    # counter 1 was last used before the previous step's last barrier
-                    team.ticket[1] = 0
                 # the host's (step_count + 1) * dt, to the bit
                 t_next = ti.cast(first + k + 1, ti.f64) * dt
-                pair_phase(s, nl, team, dt, first_stale)
+                for i in range(lo, hi):
+                    sum_pair_forces(i, s, nl, dt, first_stale)
                 met += size
                 waited = wait_for_team(team, met)
-                if leader:
-                    # counter 0 was last used before the barrier just passed
-                    team.ticket[0] = 0
-                advance_phase(s, nl, team, dt, t_next, g, c, sp, first_stale)
+                for i in range(lo, hi):
+                    advance(i, s, nl, dt, t_next, g, c[4], c[5], sp, first_stale)
                 met += size
                 waited = ti.max(waited, wait_for_team(team, met))
                 first_stale = 0
-                if (s.status[None] != 0 or team.failed[None] != 0
-                        or team.stop_after[None] <= k):
-                    k += 1
-                    break
                 k += 1
+                if (s.status[None] != 0 or team.failed[None] != 0
+                        or team.stop_after[None] <= k - 1):
+                    break
             if leader:
                 team.done[None] = k
     return team.done[None]

@@ -69,10 +69,9 @@ class Engine:
                                  backends only); the same bits either way
     blade_axis : BladeAxis       the axis of a revolving blade; required with ``effects.revolving``
     steps_per_launch : int       steps one kernel launch may run (CPU, without sleep: a thread
-                                 team, kernels/team.py); default 128 with one thread (fewer
-                                 past 15 600 particles) and 1 with more
-                                 (bladeseg.engine.team.default_steps_per_launch); 1
-                                 launches each step alone. The same bits either way
+                                 team, kernels/team.py); default 128, fewer past 15 600
+                                 particles (bladeseg.engine.team); 1 launches each step
+                                 alone. The same bits either way
     replicas  : list of int      batched replicas: ``particles`` is that many independent systems
                                  one after the other, of these sizes, in one box (same shape,
                                  contact law, dt, skins and blade motion); they never interact,
@@ -109,7 +108,7 @@ class Engine:
             raise ValueError(f"steps_per_launch must be a whole number >= 1, got {steps_per_launch!r}")
         self.team = team_for(self.rt.arch, self.effects.sleep)
         self.steps_per_launch = (1 if self.team is None else int(steps_per_launch) if steps_per_launch
-                                 else default_steps_per_launch(len(particles), self.team.size))
+                                 else default_steps_per_launch(len(particles)))
         # one launch per step for this many steps, and that many after the last
         # launch that met a shared CPU (bladeseg.engine.team)
         self.steps_before_team = self.one_at_a_time = 0

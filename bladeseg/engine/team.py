@@ -31,8 +31,8 @@ PATIENCE = 100_000
 """Polls (a few milliseconds) past which a wait at a barrier means a member's
 CPU is shared with other work: a member descheduled for its time slice holds
 the others spinning, which a one-step launch (whose waiting threads sleep)
-does not. A member waits far less when its CPU is its own (one chunk's work,
-tens of microseconds)."""
+does not. A member waits far less when its CPU is its own (the difference
+between two halves' work, well under a millisecond)."""
 
 ONE_AT_A_TIME = (16, 1024)
 """Steps launched one at a time after a launch that met a shared CPU, before
@@ -54,7 +54,6 @@ class ThreadTeam:
         self.zero = ti.field(ti.i32, shape=())
         self.failed = ti.field(ti.i32, shape=())
         self.done = ti.field(ti.i32, shape=())
-        self.ticket = ti.field(ti.i32, shape=2)
         self.stop_after = ti.field(ti.i32, shape=())
         self.patience = ti.field(ti.i32, shape=())
         self.spin_limit = ti.field(ti.i32, shape=())
@@ -81,18 +80,9 @@ def threads_in_use() -> int:
     return max(1, min(configured, cpus))
 
 
-def default_steps_per_launch(n: int, team_size: int = 1) -> int:
+def default_steps_per_launch(n: int) -> int:
     """``STEPS_PER_LAUNCH``, or fewer for an engine of ``n`` particles so that
-    a launch stays under ``PARTICLE_STEPS_PER_LAUNCH`` (1 from 2 million up);
-    1 for a team of two or more members. One member never waits: its launch
-    saves the launches and the pool's wake-ups, 1.08x-1.09x on the paper
-    scene. Two members spin at each barrier (Taichi's kernels have no pause
-    instruction and no way to sleep), and on this project's shared 2-core
-    machine that came out 1.12x faster in one command and 0.90x in another
-    (docs/performance.md): not a default until it wins where it is measured.
-    An engine given ``steps_per_launch`` uses its team whatever the size."""
-    if team_size > 1:
-        return 1
+    a launch stays under ``PARTICLE_STEPS_PER_LAUNCH`` (1 from 2 million up)."""
     return max(1, min(STEPS_PER_LAUNCH, PARTICLE_STEPS_PER_LAUNCH // max(1, int(n))))
 
 

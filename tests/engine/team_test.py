@@ -106,8 +106,6 @@ def test_default_launches_stay_short_for_large_engines():
     assert T.default_steps_per_launch(46_047) == 43
     assert T.default_steps_per_launch(1_000_000) == 2
     assert T.default_steps_per_launch(5_000_000) == 1
-    # two members or more spin at the barriers: only on request
-    assert T.default_steps_per_launch(14_790, team_size=2) == 1
 
 
 def test_no_team_on_gpu_backends_or_with_sleep():
