@@ -104,7 +104,7 @@ def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", pre
         many, engine.steps_per_launch = engine.steps_per_launch, 1
         engine.step(2)
         engine.steps_per_launch = many
-    rebuilds0 = engine.stats.rebuilds
+    rebuilds0, cut0 = engine.stats.rebuilds, engine.stats.shared_cpu_launches
     extra = {}
     t0 = time.perf_counter()
     if profile:
@@ -118,6 +118,8 @@ def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", pre
                 replicas=replicas, tile=tile, steps_per_launch=engine.steps_per_launch,
                 loop_s=loop, steps_per_s=steps / loop, atom_steps_per_s=engine.n * steps / loop,
                 rebuilds=engine.stats.rebuilds - rebuilds0, neighbor_capacity=engine.rows.capacity,
+                # launches of many steps ended by a long wait (bladeseg.engine.team)
+                shared_cpu_launches=engine.stats.shared_cpu_launches - cut0,
                 contacts=engine.contact_count())
 
 
