@@ -53,10 +53,14 @@ def tangential_force(beta, v_t, dt, k_t, gamma_t, m_eff, mu, normal_force_magnit
     damping = 2.0 * gamma_t * m_eff * v_t
     f_t = -k_t * stretched - damping
     limit = mu * normal_force_magnitude
-    f_norm = f_t.norm()
-    if f_norm > limit:
-        f_t = f_t * (limit / f_norm)
-        stretched = -(f_t + damping) / k_t
+    # the square root only where the trial force may leave the cone: most
+    # contacts stick, and the slack (far above the rounding of the squares,
+    # in f32 too) keeps every decision the one |f_t| > limit makes
+    if f_t.norm_sqr() > limit * limit * (1.0 - 1e-6):
+        f_norm = f_t.norm()
+        if f_norm > limit:
+            f_t = f_t * (limit / f_norm)
+            stretched = -(f_t + damping) / k_t
     return f_t, stretched
 
 

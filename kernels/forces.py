@@ -29,6 +29,11 @@ from .contact import (effective_mass, normal_force, rotate_history,
                       surface_relative_velocity, tangential_force)
 from .space import minimum_image
 
+SQUARE_MARGIN = 1e-9
+"""Relative slack of a comparison of squares standing in for a comparison
+of square roots: far above their rounding (1e-16), far below any decision's
+scale, so the cheaper test never decides differently."""
+
 
 @ti.func
 def evaluate_pair(i, k, xi, ri, vi, wi, mi, ki, s: ti.template(), nl: ti.template(), dt, keep_history):
@@ -40,11 +45,19 @@ def evaluate_pair(i, k, xi, ri, vi, wi, mi, ki, s: ti.template(), nl: ti.templat
     f_pair = ti.Vector.zero(s.real, 3)
     t_own = ti.Vector.zero(s.real, 3)
     d64 = minimum_image(xi - s.position[j], s)
-    dist64 = d64.norm()
+    dist_sqr = d64.norm_sqr()
     rj = s.radius[j]
+    touching = ti.cast(ri, ti.f64) + ti.cast(rj, ti.f64)
     # overlap from f64 positions: in f32 the difference of two
     # coordinates would lose the 1e-7 m overlaps of stiff contacts
-    overlap = ti.cast(ti.cast(ri, ti.f64) + ti.cast(rj, ti.f64) - dist64, s.real)
+    overlap = ti.cast(-1.0, s.real)
+    dist64 = ti.cast(0.0, ti.f64)
+    # the square root only for pairs that may touch (a third of the row
+    # entries are skin); the margin covers the rounding of the squares, so
+    # every pair that touches computes its overlap as it always did
+    if dist_sqr < touching * touching * (1.0 + SQUARE_MARGIN):
+        dist64 = ti.sqrt(dist_sqr)
+        overlap = ti.cast(touching - dist64, s.real)
     if overlap > 0.0:
         n = ti.cast(d64 * (1.0 / dist64), s.real)
         kj = s.kind[j]

@@ -97,13 +97,35 @@ def scatter_permuted(s: ti.template(), lo: ti.i32, hi: ti.i32):
             src[p] = tmp[p]
 
 
+@ti.func
+def offsets_in_reach(position, cell, reach, inv, first: ti.template()):
+    """The neighbour cells along one axis (offsets -1..1, or ``first``..1)
+    that may hold a partner within ``reach`` of ``position``: the cell
+    below is skipped when the particle is farther than ``reach`` from its
+    own cell's lower face, the one above likewise. ``cell``: the particle's
+    cell index before any wrap or clip. Partners of a small sphere lie
+    within a third of a cell of its centre, so it skips about half of the
+    27 cells; the cells visited keep their order, so the rows do too."""
+    frac = position * inv - ti.cast(cell, ti.f64)
+    span = reach * inv
+    lo, hi = first, 1
+    if ti.static(first == -1):
+        if frac >= span:
+            lo = 0
+    if frac + span < 1.0:
+        hi = 0
+    return lo, hi
+
+
 @ti.kernel
 def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f64, kinematic_margin: ti.f64,
-               lo: ti.i32, hi: ti.i32, c_lo: ti.i32):
+               reach_pad: ti.f64, lo: ti.i32, hi: ti.i32, c_lo: ti.i32):
     """Half Verlet rows: free particle p lists the free partners q > p and all
     kinematic partners within R_p + R_q + skin; kinematic particles own no
     row, so kinematic pairs (wall-wall, wall-blade, blade-blade) never form.
     Free-kinematic pairs use ``kinematic_margin`` = (skin + kinematic skin)/2.
+    ``reach_pad`` bounds R_q + margin over every partner (a little more, for
+    rounding): only cells within R_p + reach_pad are searched.
     Rows of particles lo..hi-1, partners from the replica's cells (from c_lo)."""
     nl.needed[None] = 0
     for p in range(lo, hi):
@@ -112,11 +134,21 @@ def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f
             xp = s.position[p]
             rp = ti.cast(s.radius[p], ti.f64)
             cx, cy, cz = cell_coords(xp, g)
-            for oz in range(g.oz_lo, g.oz_hi + 1):
-                for oy in range(-1, 2):
+            inv = g.inv_cell_size[None]
+            reach = rp + reach_pad
+            # with two cells in a periodic direction, -1 and +1 are one cell: search all
+            x_lo, x_hi = g.ox_lo, g.ox_hi
+            if ti.static(g.ox_lo == -1):
+                x_lo, x_hi = offsets_in_reach(xp[0], ti.floor(xp[0] * inv[0]), reach, inv[0], -1)
+            z_lo, z_hi = g.oz_lo, g.oz_hi
+            if ti.static(g.oz_lo == -1):
+                z_lo, z_hi = offsets_in_reach(xp[2], ti.floor(xp[2] * inv[2]), reach, inv[2], -1)
+            y_lo, y_hi = offsets_in_reach(xp[1], cy, reach, inv[1], -1)
+            for oz in range(z_lo, z_hi + 1):
+                for oy in range(y_lo, y_hi + 1):
                     ny = cy + oy
                     if 0 <= ny < g.ncy:
-                        for ox in range(g.ox_lo, g.ox_hi + 1):
+                        for ox in range(x_lo, x_hi + 1):
                             c = c_lo + cell_id((cx + ox) % g.ncx, ny, (cz + oz) % g.ncz, g)
                             start = g.cell_start[c]
                             for q in range(start, start + g.cell_count[c]):

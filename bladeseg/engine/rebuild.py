@@ -45,7 +45,8 @@ def _rebuild_span(engine, lo: int, hi: int, c_lo: int):
     kn.gather_permuted(s, g, engine.rows, lo, hi)
     kn.scatter_permuted(s, lo, hi)
     while True:
-        kn.build_rows(s, g, engine.rows, engine.skin, 0.5 * (engine.skin + engine.kinematic_skin), lo, hi, c_lo)
+        kn.build_rows(s, g, engine.rows, engine.skin, 0.5 * (engine.skin + engine.kinematic_skin),
+                      engine.reach_pad, lo, hi, c_lo)
         if int(engine.rows.needed[None]) == 0:
             sort.row_starts(s, engine.rows, lo, hi)
             sort.build_reverse(s, engine.rows, lo, hi)
