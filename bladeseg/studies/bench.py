@@ -99,6 +99,10 @@ def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", pre
     if steps_per_launch is not None and engine.team is not None:
         engine.steps_per_launch = int(steps_per_launch)
     engine.step(20)  # compile and warm up
+    # and the rebuild's kernels: a settled bed from the cache comes with its rows,
+    # so their first use (a third of a second of loading compiled kernels) would
+    # otherwise fall in the timed loop
+    engine.rebuild()
     if engine.steps_per_launch > 1:
         # and the one-step kernel, which a launch that meets a shared CPU falls back on
         many, engine.steps_per_launch = engine.steps_per_launch, 1
