@@ -126,12 +126,15 @@ def step_in_launches(engine, n: int, one_step):
         engine.stats.steps += done
         n -= done
         status = int(s.status[None])
-        if status == 0 and done < count:
-            # the launch ended on a long wait (kernels/team.py)
+        if int(team.stop_after[None]) < count:
+            # a member waited long in this launch (kernels/team.py), which ended there
+            # or at a status word
             engine.stats.shared_cpu_launches += 1
             first, most = ONE_AT_A_TIME
             engine.one_at_a_time = min(most, 2 * engine.one_at_a_time) if engine.one_at_a_time else first
             engine.steps_before_team = engine.one_at_a_time
-        elif done == count:
+        else:
+            # a clean launch, whether it ended at its count or at a rebuild (most do:
+            # rebuilds come every hundred steps or so), starts the doubling afresh
             engine.one_at_a_time = 0
         engine.act_on(status)

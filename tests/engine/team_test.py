@@ -73,6 +73,41 @@ def test_a_shared_cpu_sends_steps_one_per_launch_for_a_while_and_keeps_the_bits(
 
 
 @cpu_only
+def test_a_clean_launch_that_ends_at_a_rebuild_starts_the_doubling_afresh(monkeypatch):
+    """Most launches end at a rebuild, not at their count: one without a
+    long wait must still reset the one-per-launch stretches, or a few
+    hiccups would leave a long run launching a step at a time."""
+    import bladeseg.kernels.team as kt
+    p, box = small_pile()
+    # a thin skin: rebuilds every few steps, well within a launch
+    e = Engine(p, box, SOFT, steps_per_launch=128, skin=0.02 * p.radius.min())
+    team = e.team
+    patience = team.patience[None]
+    team.patience[None] = T.SPIN_LIMIT  # no wait counts as long here
+    launches = []
+    launch = kt.steps
+
+    def recorded(*args):
+        # the stretch left by the launch before this one
+        launches.append(dict(before=e.one_at_a_time))
+        done = launch(*args)
+        launches[-1].update(count=args[4], done=done, status=int(e.state.status[None]))
+        return done
+
+    monkeypatch.setattr(kt, "steps", recorded)
+    e.one_at_a_time = T.ONE_AT_A_TIME[1]  # as after many launches that met long waits
+    try:
+        e.step(300)
+    finally:
+        team.patience[None] = patience
+    first = launches[0]
+    assert first["done"] < first["count"] and first["status"] != 0, "the first launch must end at a rebuild"
+    assert len(launches) > 1 and launches[1]["before"] == 0
+    assert e.stats.shared_cpu_launches == 0
+    e.close()
+
+
+@cpu_only
 def test_a_launch_ends_at_the_step_that_reports_an_invalid_state():
     """The escape is reported at the same step with one launch for 2000 steps
     as with one launch per step."""
