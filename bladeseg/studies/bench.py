@@ -110,6 +110,7 @@ def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", pre
         engine.steps_per_launch = many
     rebuilds0, cut0 = engine.stats.rebuilds, engine.stats.shared_cpu_launches
     extra = {}
+    rebuild_s = _time_rebuilds(engine)
     t0 = time.perf_counter()
     if profile:
         from bladeseg.studies.kernel_time import profile_engine
@@ -122,9 +123,28 @@ def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", pre
                 replicas=replicas, tile=tile, steps_per_launch=engine.steps_per_launch,
                 loop_s=loop, steps_per_s=steps / loop, atom_steps_per_s=engine.n * steps / loop,
                 rebuilds=engine.stats.rebuilds - rebuilds0, neighbor_capacity=engine.rows.capacity,
+                # the host's wall time in the rebuilds (kernels and Python), part of loop_s
+                rebuild_s=rebuild_s[0],
                 # launches of many steps ended by a long wait (bladeseg.engine.team)
                 shared_cpu_launches=engine.stats.shared_cpu_launches - cut0,
                 contacts=engine.contact_count())
+
+
+def _time_rebuilds(engine) -> list:
+    """Wall time of the engine's rebuilds from now on, in the returned
+    one-element list (the engine's status handling calls ``engine.rebuild``)."""
+    spent = [0.0]
+    rebuild = engine.rebuild
+
+    def timed(replicas=None):
+        t0 = time.perf_counter()
+        try:
+            rebuild(replicas)
+        finally:
+            spent[0] += time.perf_counter() - t0
+
+    engine.rebuild = timed
+    return spent
 
 
 def expanded_engine(scene, engine, replicas: int, tile: int):
@@ -305,7 +325,10 @@ def _line(r):
                 what += f" {label}={r[key]}"
     else:
         what = f"{r['engine']} {r['pair']} {r['config']}"
-    return (f"{what}: {r['atoms']} particles, {r['steps']} steps, {r['loop_s']:.2f} s, "
+    rebuilt = ""
+    if r.get("rebuild_s") is not None:
+        rebuilt = f" ({r['rebuilds']} rebuilds: {r['rebuild_s']:.2f} s)"
+    return (f"{what}: {r['atoms']} particles, {r['steps']} steps, {r['loop_s']:.2f} s{rebuilt}, "
             f"{r['atom_steps_per_s'] / 1e6:.2f} M particle-steps/s")
 
 

@@ -40,6 +40,9 @@ def test_bench_quick_mode(tmp_path, monkeypatch):
         assert r["atom_steps_per_s"] == pytest.approx((rates[0] + rates[1]) / 2, rel=1e-12)
         assert (r["min_atom_steps_per_s"], r["max_atom_steps_per_s"]) == (rates[0], rates[-1])
         assert all(x["rebuilds"] >= 0 and x["contacts"] > 0 for x in same)
+        # the rebuilds' time is part of the timed loop, and none without a rebuild
+        assert all(0 <= x["rebuild_s"] < x["loop_s"] and (x["rebuild_s"] > 0) == (x["rebuilds"] > 0)
+                   for x in same)
     # --profile: one profiled run of the configuration with every effect on
     (prof,) = result["profiles"]
     p = prof["profile"]
