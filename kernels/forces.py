@@ -54,8 +54,11 @@ def evaluate_pair(i, k, xi, ri, vi, wi, mi, ki, s: ti.template(), nl: ti.templat
     dist64 = ti.cast(0.0, ti.f64)
     # the square root only for pairs that may touch (a third of the row
     # entries are skin); the margin covers the rounding of the squares, so
-    # every pair that touches computes its overlap as it always did
-    if dist_sqr < touching * touching * (1.0 + SQUARE_MARGIN):
+    # every pair that touches computes its overlap as it always did (added,
+    # not multiplied as 1 + margin: a literal is a constant of the default
+    # precision, and in f32 1 + 1e-9 is 1)
+    touching_sqr = touching * touching
+    if dist_sqr < touching_sqr + touching_sqr * SQUARE_MARGIN:
         dist64 = ti.sqrt(dist_sqr)
         overlap = ti.cast(touching - dist64, s.real)
     if overlap > 0.0:

@@ -103,9 +103,13 @@ def offsets_in_reach(position, cell, reach, inv, first: ti.template()):
     that may hold a partner within ``reach`` of ``position``: the cell
     below is skipped when the particle is farther than ``reach`` from its
     own cell's lower face, the one above likewise. ``cell``: the particle's
-    cell index before any wrap or clip. Partners of a small sphere lie
-    within a third of a cell of its centre, so it skips about half of the
-    27 cells; the cells visited keep their order, so the rows do too."""
+    cell index along the axis, before the periodic wrap (``frac`` then lies
+    in [0, 1) even just outside the box); on the bounded axis the clipped
+    index, which is right too: clipping only moves a particle outwards, so
+    the faces it shares with its inner neighbours still bound them. The
+    partners of a small sphere lie within about two thirds of a cell of its
+    centre, so it skips about half of the 27 cells; the cells visited keep
+    their order, so the rows do too."""
     frac = position * inv - ti.cast(cell, ti.f64)
     span = reach * inv
     lo, hi = first, 1
@@ -135,15 +139,15 @@ def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f
             rp = ti.cast(s.radius[p], ti.f64)
             cx, cy, cz = cell_coords(xp, g)
             inv = g.inv_cell_size[None]
-            reach = rp + reach_pad
+            farthest = rp + reach_pad
             # with two cells in a periodic direction, -1 and +1 are one cell: search all
             x_lo, x_hi = g.ox_lo, g.ox_hi
             if ti.static(g.ox_lo == -1):
-                x_lo, x_hi = offsets_in_reach(xp[0], ti.floor(xp[0] * inv[0]), reach, inv[0], -1)
+                x_lo, x_hi = offsets_in_reach(xp[0], ti.floor(xp[0] * inv[0]), farthest, inv[0], -1)
             z_lo, z_hi = g.oz_lo, g.oz_hi
             if ti.static(g.oz_lo == -1):
-                z_lo, z_hi = offsets_in_reach(xp[2], ti.floor(xp[2] * inv[2]), reach, inv[2], -1)
-            y_lo, y_hi = offsets_in_reach(xp[1], cy, reach, inv[1], -1)
+                z_lo, z_hi = offsets_in_reach(xp[2], ti.floor(xp[2] * inv[2]), farthest, inv[2], -1)
+            y_lo, y_hi = offsets_in_reach(xp[1], cy, farthest, inv[1], -1)
             for oz in range(z_lo, z_hi + 1):
                 for oy in range(y_lo, y_hi + 1):
                     ny = cy + oy

@@ -112,6 +112,11 @@ def steps(s: ti.template(), nl: ti.template(), team: ti.template(), first: ti.i6
                 if (s.status[None] != 0 or team.failed[None] != 0
                         or team.stop_after[None] <= k - 1):
                     break
+            if waited > team.patience[None]:
+                # a long wait in the launch's last step, which no next step
+                # reads: marked for the host alone (every member has decided
+                # to stop by now, and the others stop at the same step)
+                ti.atomic_min(team.stop_after[None], k - 1)
             if leader:
                 team.done[None] = k
     return team.done[None]

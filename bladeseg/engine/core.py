@@ -141,6 +141,7 @@ class Engine:
         # rounding of radii stored in f32: the rebuild searches only cells this
         # far beyond a particle's radius
         self.reach_pad = max(r_free + self.skin, r_kin + 0.5 * (self.skin + self.kinematic_skin)) * (1.0 + 1e-6)
+        self.largest_radii = (r_free, r_kin)  # the cells and the search were sized for these
         self.n = len(particles)
         self.n_free = int(free.sum())
         self.replica_sizes = replica_sizes(replicas, particles, self.effects)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from bladeseg.engine.fields import as_field_dtype
+from bladeseg.kinds import FIRST_KINEMATIC
 from bladeseg.sleep import blade_path
 from bladeseg.kernels import neighbor as kn
 from bladeseg.kernels import neighbor_parallel as knp
@@ -80,12 +81,29 @@ def _used_entries(rows) -> np.ndarray:
     return np.cumsum(marks)[:-1] > 0
 
 
+def _check_radii(engine, d: dict):
+    """A state's spheres may be no larger than those the engine was made for:
+    its cells and its rebuild's search reach only that far."""
+    if "state.radius" not in d or "state.kind" not in d:
+        return
+    radius, kind = np.asarray(d["state.radius"], dtype=np.float64), np.asarray(d["state.kind"])
+    for label, mask, built in (("free", kind < FIRST_KINEMATIC, engine.largest_radii[0]),
+                               ("kinematic", kind >= FIRST_KINEMATIC, engine.largest_radii[1])):
+        # f32 radii round up by at most half an ulp (6e-8)
+        if mask.any() and radius[mask].max() > built * (1.0 + 1e-7):
+            raise ValueError(
+                f"the state holds a {label} sphere of radius {radius[mask].max():.6g} m, larger than "
+                f"the largest the engine was made for ({built:.6g} m): make the engine from "
+                f"particles with the state's radii")
+
+
 def load_state_dict(engine, d: dict):
     s, r = engine.state, engine.rows
     if int(d["rows.capacity"]) != r.capacity:
         raise ValueError("state was saved with another neighbour capacity")
     if abs(float(d["dt"]) - engine.dt) > 1e-15 * engine.dt:
         raise ValueError(f"state was saved with dt = {float(d['dt'])}, engine has {engine.dt}")
+    _check_radii(engine, d)
     sleep_saved = all(k in d for k in SLEEP_STATE)
     for src, _ in s.permuted:
         key = "state." + field_name(s, src)

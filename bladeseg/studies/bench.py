@@ -81,6 +81,7 @@ def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", pre
     engine's own, bladeseg.engine.team)."""
     from bladeseg import runtime
     runtime.init(arch=arch, precision=precision, threads=threads, kernel_profiler=profile)
+    from bladeseg.engine.rebuild import replicas_to_rebuild
     from bladeseg.sim import settle as prepare
     sc = bench_scene(scene_name, overrides)
     settle_scene = sc.with_overrides(["numerics.precision=f64"])
@@ -101,8 +102,9 @@ def measure(scene_name: str = "paper", steps: int = 2000, arch: str = "cpu", pre
     engine.step(20)  # compile and warm up
     # and the rebuild's kernels: a settled bed from the cache comes with its rows,
     # so their first use (a third of a second of loading compiled kernels) would
-    # otherwise fall in the timed loop
-    engine.rebuild()
+    # otherwise fall in the timed loop; with replicas, through the search for the
+    # replicas that need one, as a step asks for it
+    engine.rebuild(replicas_to_rebuild(engine))
     if engine.steps_per_launch > 1:
         # and the one-step kernel, which a launch that meets a shared CPU falls back on
         many, engine.steps_per_launch = engine.steps_per_launch, 1

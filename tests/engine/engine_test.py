@@ -54,6 +54,21 @@ def test_state_dict_resumes_bit_for_bit():
     a.close(), b.close()
 
 
+def test_a_state_with_larger_spheres_than_the_engine_is_refused():
+    """The cells and the rebuild's search reach only as far as the engine's
+    own largest spheres: a state holding larger ones would lose partners."""
+    p, box = small_pile()
+    original = Engine(p, box, SOFT)
+    saved = original.state_dict()
+    original.close()
+    smaller = p.subset(np.ones(len(p), bool))
+    smaller.radius *= 0.9
+    e = Engine(smaller, box, SOFT)
+    with pytest.raises(ValueError, match="larger than the largest the engine was made for"):
+        e.load_state_dict(saved)
+    e.close()
+
+
 def test_capacity_overflow_grows_and_keeps_history():
     p, box = small_pile()
     ref = Engine(p, box, SOFT)

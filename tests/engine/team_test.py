@@ -108,6 +108,29 @@ def test_a_clean_launch_that_ends_at_a_rebuild_starts_the_doubling_afresh(monkey
 
 
 @cpu_only
+def test_a_long_wait_in_a_launchs_last_step_counts():
+    """A wait is judged at the top of the next step; a launch's last step
+    has none, so its long wait is marked after the loop. Patience 0: any
+    poll at all is a long wait, and in a one-step launch of two members
+    the first to reach a barrier polls."""
+    p, box = small_pile()
+    e = Engine(p, box, SOFT, steps_per_launch=128)
+    if e.team is None or e.team.size < 2:
+        e.close()
+        pytest.skip("needs a team of two or more")
+    team = e.team
+    patience = team.patience[None]
+    team.patience[None] = 0
+    try:
+        e.step(1)  # one launch of one step
+    finally:
+        team.patience[None] = patience
+    assert e.stats.shared_cpu_launches == 1
+    assert e.one_at_a_time == T.ONE_AT_A_TIME[0] and e.steps_before_team == T.ONE_AT_A_TIME[0]
+    e.close()
+
+
+@cpu_only
 def test_a_launch_ends_at_the_step_that_reports_an_invalid_state():
     """The escape is reported at the same step with one launch for 2000 steps
     as with one launch per step."""
