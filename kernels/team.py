@@ -64,17 +64,21 @@ def steps(s: ti.template(), nl: ti.template(), team: ti.template(), first: ti.i6
     one is in ``s.status`` (kernels/status.py). ``stale`` applies to the
     first step only: its pair buffers are the ones a rebuild left.
 
-    Besides a status word, a launch ends early when a member waited more
-    than ``team.patience`` polls at a barrier (its CPU is shared: the host
-    then launches steps one at a time for a while, bladeseg.engine.team).
-    A member that waited too long in step k - 1 lowers ``team.stop_after``
-    to k before the first barrier of step k; every member reads it after
-    the last barrier of step k, so all see the same value there (a later
-    lowering, to k + 1, does not change that step's decision)."""
+    Besides a status word, a launch ends early at its
+    ``team.long_wait_limit``-th long wait: a member waiting more than
+    ``team.patience`` polls at a barrier (its CPU is shared: the host then
+    launches steps one at a time for a while, bladeseg.engine.team). Fewer
+    are a machine's hiccups, which stall any parallel code. A member that
+    waited too long in step k - 1 counts it in ``team.long_waits`` before
+    the first barrier of step k, and the one that reaches the limit lowers
+    ``team.stop_after`` to k; every member reads it after the last barrier
+    of step k, so all see the same value there (a later lowering, to k + 1,
+    does not change that step's decision)."""
     s.status[None] = 0
     s.bad_index[None] = s.n
     team.arrived[None] = 0
     team.failed[None] = 0
+    team.long_waits[None] = 0
     team.stop_after[None] = count
     c = s.step_constants[None]
     dt = c[0]
@@ -96,7 +100,8 @@ def steps(s: ti.template(), nl: ti.template(), team: ti.template(), first: ti.i6
             k = 0
             while k < count:
                 if waited > team.patience[None]:
-                    ti.atomic_min(team.stop_after[None], k)
+                    if ti.atomic_add(team.long_waits[None], 1) + 1 >= team.long_wait_limit[None]:
+                        ti.atomic_min(team.stop_after[None], k)
                 # the host's (step_count + 1) * dt, to the bit
                 t_next = ti.cast(first + k + 1, ti.f64) * dt
                 for i in range(lo, hi):
@@ -114,9 +119,9 @@ def steps(s: ti.template(), nl: ti.template(), team: ti.template(), first: ti.i6
                     break
             if waited > team.patience[None]:
                 # a long wait in the launch's last step, which no next step
-                # reads: marked for the host alone (every member has decided
+                # reads: counted for the host alone (every member has decided
                 # to stop by now, and the others stop at the same step)
-                ti.atomic_min(team.stop_after[None], k - 1)
+                ti.atomic_add(team.long_waits[None], 1)
             if leader:
                 team.done[None] = k
     return team.done[None]

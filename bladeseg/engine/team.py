@@ -28,11 +28,21 @@ ASSEMBLY_POLLS = 20_000_000
 """Polls the assembly check allows (about a second)."""
 
 PATIENCE = 100_000
-"""Polls (a few milliseconds) past which a wait at a barrier means a member's
-CPU is shared with other work: a member descheduled for its time slice holds
-the others spinning, which a one-step launch (whose waiting threads sleep)
-does not. A member waits far less when its CPU is its own (the difference
-between two halves' work, well under a millisecond)."""
+"""Polls (about 1.5 ms at the 68 million polls a second measured here) past
+which a wait at a barrier is long: a member descheduled for its time slice
+holds the others spinning, which a one-step launch (whose waiting threads
+sleep) does not. A member waits far less when its CPU is its own (the
+difference between two halves' work, 35-280 us per step on the paper
+scene); enough long waits in a launch (``LONG_WAIT_LIMIT``) mean its CPU
+is shared with other work."""
+
+LONG_WAIT_LIMIT = 3
+"""Long waits in one launch that end it and count it as having met a shared
+CPU. On 2 idle cores of a virtual machine, waits of more than 1.5 ms (the
+patience) came 5-9 times in 1500 steps of the paper scene, of more than
+6 ms 3-4 times, of more than 24 ms 0-1 times (docs/performance.md): the
+host's hiccups, which no fallback avoids. A CPU shared with other work
+holds a member for a time slice in most steps, so a few waits find it."""
 
 ONE_AT_A_TIME = (16, 1024)
 """Steps launched one at a time after a launch that met a shared CPU, before
@@ -55,9 +65,12 @@ class ThreadTeam:
         self.failed = ti.field(ti.i32, shape=())
         self.done = ti.field(ti.i32, shape=())
         self.stop_after = ti.field(ti.i32, shape=())
+        self.long_waits = ti.field(ti.i32, shape=())
+        self.long_wait_limit = ti.field(ti.i32, shape=())
         self.patience = ti.field(ti.i32, shape=())
         self.spin_limit = ti.field(ti.i32, shape=())
         self.patience[None] = PATIENCE
+        self.long_wait_limit[None] = LONG_WAIT_LIMIT
         self.assembled = self._check()
         self.spin_limit[None] = SPIN_LIMIT
 
@@ -126,8 +139,8 @@ def step_in_launches(engine, n: int, one_step):
         engine.stats.steps += done
         n -= done
         status = int(s.status[None])
-        if int(team.stop_after[None]) < count:
-            # a member waited long in this launch (kernels/team.py), which ended there
+        if int(team.long_waits[None]) >= int(team.long_wait_limit[None]):
+            # members waited long in this launch (kernels/team.py), which ended there
             # or at a status word
             engine.stats.shared_cpu_launches += 1
             first, most = ONE_AT_A_TIME

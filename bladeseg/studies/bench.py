@@ -235,8 +235,10 @@ def bench_engine(scene_name="paper", steps=2000, arch="cpu", precisions=("f64", 
     launches = list(steps_per_launch)
     configs = [(p, t, "", r, k, 1, spl) for p in precisions for t in threads for r, k in sizes
                for spl in (launches if (r, k) == (1, 1) else launches[:1])]
-    configs += [(p, t, "", 1, 1, int(n), launches[0]) for p in precisions for t in threads
-                for n in processes if int(n) > 1]
+    # processes side by side with each steps-per-launch setting: spinning
+    # members are what a CPU shared with another process punishes
+    configs += [(p, t, "", 1, 1, int(n), spl) for p in precisions for t in threads
+                for n in processes if int(n) > 1 for spl in launches]
     if effects_off:
         configs.append((precisions[0], threads[-1], effects_off, 1, 1, 1, launches[0]))
     lammps_cfgs = list(lammps_configs) if lammps else []

@@ -48,8 +48,8 @@ def test_launches_of_many_steps_give_the_bits_of_single_steps(steps_per_launch):
 @cpu_only
 def test_a_shared_cpu_sends_steps_one_per_launch_for_a_while_and_keeps_the_bits():
     """No patience at all: every member's wait counts as long, so each team
-    launch ends after one step, and the one-per-launch stretches between
-    them double up to their cap."""
+    launch ends after as many steps as the long waits that end one, and the
+    one-per-launch stretches between them double up to their cap."""
     team = T.team_for("cpu", sleep=False)
     patience = team.patience[None]
     team.patience[None] = -1
@@ -65,7 +65,7 @@ def test_a_shared_cpu_sends_steps_one_per_launch_for_a_while_and_keeps_the_bits(
     stretches = []
     left, size = 1200, first
     while left > 0:
-        left -= 1 + size
+        left -= T.LONG_WAIT_LIMIT + size
         stretches.append(size)
         size = min(most, 2 * size)
     # (a stretch may end early where a step() call ends: one more, at most)
@@ -108,11 +108,31 @@ def test_a_clean_launch_that_ends_at_a_rebuild_starts_the_doubling_afresh(monkey
 
 
 @cpu_only
+def test_fewer_long_waits_than_the_limit_neither_end_a_launch_nor_count():
+    """A machine's hiccups stall a member now and then; only a run of long
+    waits in one launch means a shared CPU. Patience 0 makes nearly every
+    wait long; with a limit out of reach no launch is cut, and the bits
+    are those of single steps."""
+    team = T.team_for("cpu", sleep=False)
+    patience = team.patience[None]
+    team.patience[None], team.long_wait_limit[None] = 0, 10 ** 9
+    try:
+        many = run(128)
+    finally:
+        team.patience[None], team.long_wait_limit[None] = patience, T.LONG_WAIT_LIMIT
+    one = run(1)
+    assert many["shared_cpu_launches"] == 0
+    for key in ("positions", "velocities", "spin"):
+        assert np.array_equal(many[key], one[key]), key
+
+
+@cpu_only
 def test_a_long_wait_in_a_launchs_last_step_counts():
     """A wait is judged at the top of the next step; a launch's last step
-    has none, so its long wait is marked after the loop. Patience 0: any
-    poll at all is a long wait, and in a one-step launch of two members
-    the first to reach a barrier polls."""
+    has none, so its long wait is counted after the loop. Patience 0: any
+    poll at all is a long wait, and of two members the first to reach a
+    barrier polls. One long wait marks a launch here, and a launch of one
+    step has only its last step's."""
     p, box = small_pile()
     e = Engine(p, box, SOFT, steps_per_launch=128)
     if e.team is None or e.team.size < 2:
@@ -120,11 +140,11 @@ def test_a_long_wait_in_a_launchs_last_step_counts():
         pytest.skip("needs a team of two or more")
     team = e.team
     patience = team.patience[None]
-    team.patience[None] = 0
+    team.patience[None], team.long_wait_limit[None] = 0, 1
     try:
         e.step(1)  # one launch of one step
     finally:
-        team.patience[None] = patience
+        team.patience[None], team.long_wait_limit[None] = patience, T.LONG_WAIT_LIMIT
     assert e.stats.shared_cpu_launches == 1
     assert e.one_at_a_time == T.ONE_AT_A_TIME[0] and e.steps_before_team == T.ONE_AT_A_TIME[0]
     e.close()
