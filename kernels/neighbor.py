@@ -98,8 +98,8 @@ def scatter_permuted(s: ti.template(), lo: ti.i32, hi: ti.i32):
 
 
 @ti.func
-def offsets_in_reach(position, cell, reach, inv, first: ti.template()):
-    """The neighbour cells along one axis (offsets -1..1, or ``first``..1)
+def offsets_in_reach(position, cell, reach, inv):
+    """The neighbour cells along one axis (a range of offsets within -1..1)
     that may hold a partner within ``reach`` of ``position``: the cell
     below is skipped when the particle is farther than ``reach`` from its
     own cell's lower face, the one above likewise. ``cell``: the particle's
@@ -112,10 +112,9 @@ def offsets_in_reach(position, cell, reach, inv, first: ti.template()):
     their order, so the rows do too."""
     frac = position * inv - ti.cast(cell, ti.f64)
     span = reach * inv
-    lo, hi = first, 1
-    if ti.static(first == -1):
-        if frac >= span:
-            lo = 0
+    lo, hi = -1, 1
+    if frac >= span:
+        lo = 0
     if frac + span < 1.0:
         hi = 0
     return lo, hi
@@ -143,11 +142,11 @@ def build_rows(s: ti.template(), g: ti.template(), nl: ti.template(), skin: ti.f
             # with two cells in a periodic direction, -1 and +1 are one cell: search all
             x_lo, x_hi = g.ox_lo, g.ox_hi
             if ti.static(g.ox_lo == -1):
-                x_lo, x_hi = offsets_in_reach(xp[0], ti.floor(xp[0] * inv[0]), farthest, inv[0], -1)
+                x_lo, x_hi = offsets_in_reach(xp[0], ti.floor(xp[0] * inv[0]), farthest, inv[0])
             z_lo, z_hi = g.oz_lo, g.oz_hi
             if ti.static(g.oz_lo == -1):
-                z_lo, z_hi = offsets_in_reach(xp[2], ti.floor(xp[2] * inv[2]), farthest, inv[2], -1)
-            y_lo, y_hi = offsets_in_reach(xp[1], cy, farthest, inv[1], -1)
+                z_lo, z_hi = offsets_in_reach(xp[2], ti.floor(xp[2] * inv[2]), farthest, inv[2])
+            y_lo, y_hi = offsets_in_reach(xp[1], cy, farthest, inv[1])
             for oz in range(z_lo, z_hi + 1):
                 for oy in range(y_lo, y_hi + 1):
                     ny = cy + oy

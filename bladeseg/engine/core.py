@@ -137,10 +137,10 @@ class Engine:
             raise ValueError(f"kinematic_skin must be a positive length, got {kinematic_skin!r}")
         self.cutoff = max(2.0 * r_free + self.skin,
                           r_free + r_kin + 0.5 * (self.skin + self.kinematic_skin))
-        # R_q + margin of the farthest-reaching partner, a little more for the
-        # rounding of radii stored in f32: the rebuild searches only cells this
-        # far beyond a particle's radius
-        self.reach_pad = max(r_free + self.skin, r_kin + 0.5 * (self.skin + self.kinematic_skin)) * (1.0 + 1e-6)
+        # R_q + margin of the farthest-reaching partner (the cutoff less the
+        # largest free radius), a little more for the rounding of radii stored
+        # in f32: the rebuild searches only cells this far beyond a particle's radius
+        self.reach_pad = (self.cutoff - r_free) * (1.0 + 1e-6)
         self.largest_radii = (r_free, r_kin)  # the cells and the search were sized for these
         self.n = len(particles)
         self.n_free = int(free.sum())
